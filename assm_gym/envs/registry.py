@@ -1,0 +1,10 @@
+"""The one table of environments: id -> (robot name, task name, default env kwargs).
+
+Each row becomes ``assm_gym/<id>`` on ``import assm_gym``.
+"""
+from __future__ import annotations
+
+ENVS: dict[str, tuple[str, str, dict]] = {
+    "DoublePendulum-Track-v0": ("double_pendulum", "pendulum_track", {}),
+    "DoublePendulum-Random-v0": ("double_pendulum", "pendulum_random", {}),
+}

@@ -1,0 +1,132 @@
+"""The Robot contract: a simulator with a fixed step, seen through its tip.
+
+Every robot of the suite (the double pendulum, the soft trunk, the soft arms)
+subclasses :class:`Robot`. Physics lives here only: a robot knows nothing of tasks,
+targets or rewards.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+from scipy.optimize import least_squares
+
+
+class SimulationDiverged(RuntimeError):
+    """Raised by :meth:`Robot.step` when the state becomes non-finite or explodes."""
+
+
+class Robot(ABC):
+    """A simulator with a fixed control step ``dt`` and inputs in physical units.
+
+    Subclasses set the class attributes and implement the abstract methods.
+
+    Attributes:
+        name: short identifier, e.g. ``"double_pendulum"``.
+        n_u: number of inputs.
+        n_w: number of workspace (tip) coordinates.
+        u_low, u_high: input bounds, shape ``(n_u,)``, in ``input_units``.
+        dt: control step of :meth:`step` [s]; the input is held constant over it.
+        units: unit of the workspace coordinates (``"mm"``, ``"m"``, ``"rad"``).
+        input_units: unit of the inputs (``"mN"``, ``"N m"``).
+        length_scale: the robot's characteristic length in ``units`` (L of the
+            normalised ISE: the undeformed arm length, the trunk length, ...).
+    """
+
+    name: str = "robot"
+    n_u: int
+    n_w: int
+    u_low: np.ndarray
+    u_high: np.ndarray
+    dt: float
+    units: str
+    input_units: str
+    length_scale: float
+
+    def __init__(self) -> None:
+        self.time = 0.0  # simulated time since reset [s]
+
+    # -- inputs -----------------------------------------------------------------
+    def check_input(self, u) -> tuple[np.ndarray, int]:
+        """Validate ``u`` and clip it to the input box.
+
+        Returns the clipped input (a new float array) and the number of clipped
+        components. Raises ``ValueError`` on a wrong shape or a non-finite value.
+        """
+        u = np.asarray(u, dtype=float)
+        if u.shape != (self.n_u,):
+            raise ValueError(
+                f"{self.name}: expected an input of shape ({self.n_u},) in "
+                f"{self.input_units}, got shape {u.shape}")
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"{self.name}: input must be finite, got {u}")
+        clipped = np.clip(u, self.u_low, self.u_high)
+        return clipped, int(np.count_nonzero(clipped != u))
+
+    # -- the contract -----------------------------------------------------------
+    @abstractmethod
+    def reset(self) -> None:
+        """Return to the rest state (the equilibrium under zero input), time 0."""
+
+    @abstractmethod
+    def step(self, u) -> int:
+        """Advance by ``dt`` with input ``u`` held constant.
+
+        ``u`` is clipped to the input box; returns the number of clipped components.
+        Raises ``ValueError`` for a bad input and :class:`SimulationDiverged` when
+        the state stops being finite or physical.
+        """
+
+    @abstractmethod
+    def tip(self) -> np.ndarray:
+        """The workspace coordinates of the tip, shape ``(n_w,)``, in ``units``."""
+
+    @property
+    @abstractmethod
+    def state(self) -> np.ndarray:
+        """A copy of the full state (flat array); assigning it restores the robot."""
+
+    @state.setter
+    @abstractmethod
+    def state(self, value: np.ndarray) -> None: ...
+
+    @abstractmethod
+    def equilibrium(self, u) -> np.ndarray:
+        """The static (zero-velocity) state under the constant input ``u``."""
+
+    # -- derived conveniences ---------------------------------------------------
+    def observable(self) -> np.ndarray:
+        """What an experimenter measures: the tip by default.
+
+        The double pendulum overrides it with its full phase space, as in the paper.
+        """
+        return self.tip()
+
+    def static_tip(self, u) -> np.ndarray:
+        """The tip of the equilibrium under constant input ``u`` (state untouched)."""
+        saved, t = self.state, self.time
+        try:
+            self.state = self.equilibrium(u)
+            return self.tip()
+        finally:
+            self.state, self.time = saved, t
+
+    def static_input(self, z, u0=None) -> np.ndarray:
+        """The input whose equilibrium tip is closest to ``z`` (inverse statics).
+
+        Generic bounded least squares over :meth:`static_tip`; robots with a closed
+        form override it. Costly for large simulators.
+        """
+        z = np.asarray(z, dtype=float)
+        u0 = np.clip(np.zeros(self.n_u) if u0 is None else np.asarray(u0, float),
+                     self.u_low, self.u_high)
+        sol = least_squares(lambda u: self.static_tip(u) - z, u0,
+                            bounds=(self.u_low, self.u_high), xtol=1e-10)
+        return sol.x
+
+    def skeleton(self) -> list[np.ndarray]:
+        """Polylines of the body for rendering, each ``(k, 3)`` in the robot frame.
+
+        Empty when the robot has nothing to draw.
+        """
+        return []
