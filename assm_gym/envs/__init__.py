@@ -1,0 +1,5 @@
+"""Gymnasium envs: the one TrackingEnv class and the table of registered ids."""
+from .registry import ENVS
+from .tracking import TrackingEnv
+
+__all__ = ["ENVS", "TrackingEnv"]

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -72,9 +73,12 @@ class Task:
         t = np.linspace(0.0, self.duration, n)
         return t, self(t)
 
-    @property
+    @cached_property
     def length(self) -> float:
         """Arc length of the track, in workspace units."""
+        return self._measure_length()
+
+    def _measure_length(self) -> float:
         _, g = self.samples()
         return float(np.sum(np.linalg.norm(np.diff(g, axis=0), axis=-1)))
 

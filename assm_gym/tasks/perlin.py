@@ -42,19 +42,28 @@ class Perlin1D:
 class UnitSignals:
     """``n`` Perlin signals of s in [0, 1], each starting at 0, scaled to [-1, 1].
 
+    Raw Perlin noise vanishes at every lattice point, so signals sharing a lattice
+    would all return to zero together; each signal therefore reads its own noise
+    from a random phase ``phi`` and subtracts its start: a(s) = N(n_cells s + phi) - N(phi).
     With ``joint`` the signals are scaled together so that their Euclidean norm peaks
     at 1 (a path inside the unit ball) instead of each peaking at 1 separately.
     Calling it gives an array of shape ``(..., n)``. Plain data: it pickles.
     """
 
     def __init__(self, n: int, n_cells: int, seed: int, octaves: int = 1,
-                 joint: bool = False, samples: int = 4001) -> None:
+                 joint: bool = False, samples: int = 20001) -> None:
         rng = np.random.default_rng(seed)
-        self.noises = [Perlin1D(n_cells, int(rng.integers(2 ** 31)), octaves) for _ in range(n)]
-        grid = np.linspace(0.0, 1.0, samples)
-        vals = np.stack([p(grid) for p in self.noises], axis=-1)
+        self.n_cells = int(n_cells)
+        self.noises = [Perlin1D(n_cells + 1, int(rng.integers(2 ** 31)), octaves) for _ in range(n)]
+        self.phases = rng.uniform(0.0, 1.0, n)
+        self.scale = np.ones(n)
+        vals = self(np.linspace(0.0, 1.0, samples))
         scale = np.max(np.linalg.norm(vals, axis=-1)) if joint else np.max(np.abs(vals), axis=0)
         self.scale = np.maximum(scale, 1e-12)
 
     def __call__(self, s) -> np.ndarray:
-        return np.stack([p(s) for p in self.noises], axis=-1) / self.scale
+        s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+        cells = self.n_cells + 1
+        out = [p((self.n_cells * s + phi) / cells) - p(phi / cells)
+               for p, phi in zip(self.noises, self.phases)]
+        return np.stack(out, axis=-1) / self.scale

@@ -61,7 +61,7 @@ class SphericalRandom(Task):
 
     def __post_init__(self):
         _set(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
-        _set(self, duration=self.length / self.speed)
+        _set(self, duration=self._measure_length() / self.speed)
 
     @property
     def R(self) -> float:
@@ -245,7 +245,7 @@ class PerlinCap(Task):
 
     def __post_init__(self):
         _set(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
-        _set(self, duration=self.length / self.speed)
+        _set(self, duration=self._measure_length() / self.speed)
 
     def _gamma(self, t):
         ab = self._path(t / self.duration)

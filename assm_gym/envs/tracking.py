@@ -1,0 +1,188 @@
+"""The one Gymnasium env of the suite: a robot tracking a task's target trajectory."""
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..robots import Robot, SimulationDiverged, make_robot
+from ..tasks import Task, make_task
+from .render import Renderer
+
+_OPTIONS = ("task",)
+
+
+class TrackingEnv(gym.Env):
+    """A robot (physics) whose tip must follow a task's target Gamma(t).
+
+    Action: the robot's inputs in physical units (mN for the trunk, N m for the arms
+    and the pendulum), clipped to the robot's bounds; clips are counted in ``info``.
+    A wrong shape or a non-finite action raises ``ValueError``.
+
+    Observation (float32, length w (2 + len(preview))): the observed tip (w workspace
+    values, with feedback noise if asked), the current target Gamma(t) (w), then the
+    targets at ``t + k dt`` for each k in ``preview`` (w each). Nothing of the
+    internal state.
+
+    Reward (for RL only; scores come from the harness's logs): -(e / l)^2, e the true
+    tip error, l the task's tube radius, minus 10 for each step inside an obstacle.
+
+    The episode ends with ``truncated`` at the task's duration, or ``terminated``
+    with ``info["diverged"] = True`` if the simulation blows up (the observation then
+    repeats the last finite one).
+
+    Args:
+        robot: a robot name of ``assm_gym.robots.ROBOTS`` or a Robot instance.
+        task: a task name of ``assm_gym.tasks.TASKS`` or a Task instance; a task with
+            ``randomized=True`` is redrawn from the env's seed at every reset.
+        robot_kwargs, task_kwargs: keyword arguments of the robot and task factories.
+        feedback_noise: bound of the bounded Gaussian noise added to the observed tip
+            (workspace units; the paper's arm case is 0.01 m). Per-component standard
+            deviation bound / 2, the noise vector's norm clipped to the bound. The
+            tube radius is widened by the bound when it is on.
+        preview: offsets, in control steps, of the future targets observed.
+        render_mode: ``None`` or ``"rgb_array"``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(self, robot: str | Robot, task: str | Task, *, robot_kwargs: dict | None = None,
+                 task_kwargs: dict | None = None, feedback_noise: float = 0.0,
+                 preview: tuple[int, ...] = (1, 2, 5, 10, 20), render_mode: str | None = None,
+                 **unknown) -> None:
+        if unknown:
+            raise TypeError(f"unknown TrackingEnv keyword(s) {sorted(unknown)}; valid: "
+                            "robot, task, robot_kwargs, task_kwargs, feedback_noise, "
+                            "preview, render_mode")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not (math.isfinite(feedback_noise) and feedback_noise >= 0):
+            raise ValueError(f"feedback_noise must be a finite bound >= 0, got {feedback_noise}")
+        self.robot = robot if isinstance(robot, Robot) else make_robot(robot, **(robot_kwargs or {}))
+        self.task_template = task if isinstance(task, Task) else make_task(task, **(task_kwargs or {}))
+        self.task = self.task_template
+        self.feedback_noise = float(feedback_noise)
+        self.preview = tuple(int(k) for k in preview)
+        if any(k < 1 for k in self.preview):
+            raise ValueError(f"preview offsets must be >= 1 control step, got {preview}")
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.robot.dt))}
+        r, w = self.robot, self.robot.n_w
+        self.action_space = gym.spaces.Box(r.u_low.astype(np.float32), r.u_high.astype(np.float32),
+                                           dtype=np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (w * (2 + len(self.preview)),),
+                                                dtype=np.float32)
+        self._renderer = None
+        self._k = 0
+        self._tips: list[np.ndarray] = []
+
+    # -- facts a controller may read ------------------------------------------------
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self.robot.dt
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control steps of the current episode."""
+        return int(math.ceil(self.task.duration / self.dt - 1e-9))
+
+    @property
+    def tube_radius(self) -> float:
+        """The task's tube radius, widened by the feedback-noise bound."""
+        return self._tube_radius
+
+    # -- Gymnasium API -----------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - set(_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: {list(_OPTIONS)}")
+        task = options.get("task", self.task_template)
+        if isinstance(task, str):
+            task = make_task(task)
+        if not isinstance(task, Task):
+            raise TypeError(f"options['task'] must be a Task or a task name, got {type(task).__name__}")
+        if task.randomized and "task" not in options:
+            task = task.with_seed(int(self.np_random.integers(2 ** 31)))
+        self.task = task
+        self._track = cKDTree(task.samples()[1])
+        self._tube_radius = task.tube_radius + self.feedback_noise
+        self.robot.reset()
+        self._k = 0
+        self._clipped_total = 0
+        self._tips = [self.robot.tip()]
+        self._obs = self._observe(self._tips[0])
+        return self._obs.copy(), self._info(self._tips[0], 0, diverged=False)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=float)
+        if a.shape != (self.robot.n_u,) or not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be {self.robot.n_u} finite values in "
+                             f"{self.robot.input_units} (bounds {self.robot.u_low} .. "
+                             f"{self.robot.u_high}), got {action!r}")
+        try:
+            n_clipped = self.robot.step(a)
+        except SimulationDiverged:
+            info = self._info(self._tips[-1], 0, diverged=True)
+            return self._obs.copy(), -1e3, True, False, info
+        self._clipped_total += n_clipped
+        self._k += 1
+        tip = self.robot.tip()
+        self._tips.append(tip)
+        self._obs = self._observe(tip)
+        info = self._info(tip, n_clipped, diverged=False)
+        err = np.linalg.norm(tip - info["target"])
+        reward = -(err / self.tube_radius) ** 2 - (10.0 if info["violation"] else 0.0)
+        return self._obs.copy(), float(reward), False, self._k >= self.n_steps, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer(self.robot.n_w, self.robot.units)
+        return self._renderer.draw(self.task, np.asarray(self._tips), self.robot.skeleton(),
+                                   self._k * self.dt)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- internals -------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self._k * self.dt
+
+    def _noise(self) -> np.ndarray:
+        w = self.robot.n_w
+        if self.feedback_noise == 0.0:
+            return np.zeros(w)
+        n = self.np_random.normal(0.0, self.feedback_noise / 2, w)
+        norm = np.linalg.norm(n)
+        return n if norm <= self.feedback_noise else n * (self.feedback_noise / norm)
+
+    def _observe(self, tip: np.ndarray) -> np.ndarray:
+        t = self.time + self.dt * np.array((0,) + self.preview)
+        return np.concatenate([tip + self._noise(), self.task(t).ravel()]).astype(np.float32)
+
+    def _info(self, tip: np.ndarray, n_clipped: int, diverged: bool) -> dict:
+        target = self.task(self.time)
+        track_distance = float(self._track.query(tip)[0])
+        dist = min((float(s.signed_distance(tip)) for s in self.task.obstacles), default=math.inf)
+        return {
+            "time": self.time,                       # [s]
+            "target": target,                        # Gamma(t), workspace units
+            "tip": tip.copy(),                       # true tip, workspace units
+            "observed_tip": self._obs[: self.robot.n_w].astype(float),
+            "track_distance": track_distance,        # to the nearest track point
+            "in_tube": track_distance <= self.tube_radius,
+            "obstacle_distance": dist,               # signed, negative inside
+            "violation": dist < 0.0,
+            "n_clipped": n_clipped,                  # input components clipped this step
+            "clipped_total": self._clipped_total,
+            "diverged": diverged,
+        }

@@ -1,0 +1,116 @@
+"""Every score of the suite, in one place (definitions: the paper's section 5 and tasks.md).
+
+All functions take plain arrays: times ``t`` (n,) [s], tips ``z`` and targets ``gamma``
+(n, w) in workspace units. They never read rewards.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def ise(t, z, gamma) -> float:
+    """Integrated squared error: integral of ||z(t) - Gamma(t)||^2 dt (trapezoid).
+
+    Units: workspace units squared times seconds (mm^2 s for the trunk, m^2 s arms).
+    """
+    err2 = np.sum((np.asarray(z) - np.asarray(gamma)) ** 2, axis=-1)
+    return float(np.trapezoid(err2, np.asarray(t, dtype=float)))
+
+
+def normalised_ise(ise_value: float, duration: float, length: float) -> float:
+    """ISE / (T L^2), T the episode duration [s], L the undeformed arm length."""
+    return float(ise_value / (duration * length ** 2))
+
+
+def relative_ise(ise_value: float, reference_ise: float) -> float:
+    """ISE relative to a named reference controller's ISE on the same task."""
+    return float(ise_value / reference_ise)
+
+
+def _signed_distances(z, obstacles) -> np.ndarray:
+    """(n, n_obstacles) signed distances of the tips to every sphere surface."""
+    z = np.atleast_2d(np.asarray(z, dtype=float))
+    if not obstacles:
+        return np.full((len(z), 0), np.inf)
+    return np.stack([s.signed_distance(z) for s in obstacles], axis=-1)
+
+
+def violation_ratio(z, obstacles: Sequence) -> float:
+    """Share of samples inside any obstacle (0 with no obstacles)."""
+    d = _signed_distances(z, obstacles)
+    return float(np.mean(np.any(d < 0, axis=-1))) if d.shape[1] else 0.0
+
+
+def max_violation(z, obstacles: Sequence) -> float:
+    """Deepest penetration into any obstacle, in workspace units (0 if none)."""
+    d = _signed_distances(z, obstacles)
+    return float(max(0.0, -d.min())) if d.shape[1] else 0.0
+
+
+def tube_fraction(z, track_points, radius: float) -> float:
+    """Share of samples within ``radius`` of the nearest point of the (densely sampled) track."""
+    dist, _ = cKDTree(np.asarray(track_points)).query(np.atleast_2d(z))
+    return float(np.mean(dist <= radius))
+
+
+def nmte(y_pred, y_true) -> float:
+    """Normalised mean trajectory error of one trajectory, percent.
+
+    Mean over samples of ||y_pred - y_true|| divided by max ||y_true||.
+    """
+    y_pred, y_true = np.atleast_2d(y_pred), np.atleast_2d(y_true)
+    scale = np.max(np.linalg.norm(y_true, axis=-1))
+    if scale == 0:
+        raise ValueError("nmte: the true trajectory is identically zero")
+    return float(100.0 * np.mean(np.linalg.norm(y_pred - y_true, axis=-1)) / scale)
+
+
+def mean_nmte(pairs: Iterable[tuple[np.ndarray, np.ndarray]]) -> float:
+    """NMTE averaged over trajectories, from (y_pred, y_true) pairs, percent."""
+    values = [nmte(p, q) for p, q in pairs]
+    return float(np.mean(values))
+
+
+def mean_speed(t, z) -> float:
+    """Mean speed along a sampled path, units per second."""
+    z, t = np.asarray(z, float), np.asarray(t, float)
+    return float(np.sum(np.linalg.norm(np.diff(z, axis=0), axis=-1)) / (t[-1] - t[0]))
+
+
+def slowness(target_speed: float, decay_speed: float) -> float:
+    """r_s = mean target speed / mean tip speed of free decays at constant inputs."""
+    return float(target_speed / decay_speed)
+
+
+def timing_stats(seconds) -> dict[str, float]:
+    """Median, mean and 95th percentile of per-step solve times, in milliseconds."""
+    ms = 1e3 * np.asarray(seconds, dtype=float)
+    if ms.size == 0:
+        return {"solve_ms_median": np.nan, "solve_ms_mean": np.nan, "solve_ms_p95": np.nan}
+    return {"solve_ms_median": float(np.median(ms)), "solve_ms_mean": float(np.mean(ms)),
+            "solve_ms_p95": float(np.percentile(ms, 95))}
+
+
+def tracking_metrics(t, z, gamma, task, tube_radius: float, length_scale: float) -> dict[str, float]:
+    """The closed-loop scores of one episode of ``task``.
+
+    ``tube_radius`` is the (possibly noise-widened) tube; ``length_scale`` is L of the
+    normalised ISE. ``tube_fraction`` is the paper's (distance to the nearest track
+    point, so a robot at rest on a track through the rest state scores well);
+    ``sync_tube_fraction`` counts samples within the tube of the current target.
+    """
+    value = ise(t, z, gamma)
+    duration = float(t[-1] - t[0])
+    return {
+        "ise": value,
+        "normalised_ise": normalised_ise(value, duration, length_scale) if duration > 0 else np.nan,
+        "rmse": float(np.sqrt(np.mean(np.sum((np.asarray(z) - gamma) ** 2, axis=-1)))),
+        "violation_ratio": violation_ratio(z, task.obstacles),
+        "max_violation": max_violation(z, task.obstacles),
+        "tube_fraction": tube_fraction(z, task.samples()[1], tube_radius),
+        "sync_tube_fraction": float(np.mean(
+            np.linalg.norm(np.asarray(z) - gamma, axis=-1) <= tube_radius)),
+    }

@@ -1,0 +1,1 @@
+"""Baselines of the same Controller interface: Koopman static pregain, TPWL, RL (coming issues)."""

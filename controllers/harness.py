@@ -1,0 +1,114 @@
+"""The episode harness: run one (controller, env, seed) episode and score it."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import gymnasium as gym
+import numpy as np
+
+from assm_gym import metrics
+from assm_gym.tasks import Task
+
+from .base import Controller, EpisodeSpec
+
+
+class SolveTimes(NamedTuple):
+    """Wall time of ``act()`` per control step [ms]."""
+
+    median: float
+    mean: float
+    p95: float
+
+
+@dataclass
+class EpisodeResult:
+    """The record of one episode (like ``scipy.integrate.solve_ivp``'s result).
+
+    Attributes:
+        controller, env_id, seed: what ran.
+        task: the episode's task.
+        t: sample times (n + 1,) [s], from 0.
+        tips: true tips (n + 1, w); observed: what the controller saw (n + 1, w).
+        targets: Gamma(t) (n + 1, w).
+        inputs: the commanded inputs (n, n_u), physical units.
+        solve_s: wall time of each ``act()`` (n,) [s].
+        n_clipped: input components the env clipped over the episode.
+        diverged: whether the simulation blew up (the episode then ended early).
+        metrics: every score of :func:`assm_gym.metrics.tracking_metrics` plus timings.
+    """
+
+    controller: str
+    env_id: str
+    seed: int | None
+    task: Task
+    t: np.ndarray
+    tips: np.ndarray
+    observed: np.ndarray
+    targets: np.ndarray
+    inputs: np.ndarray
+    solve_s: np.ndarray
+    n_clipped: int
+    diverged: bool
+    privileged: bool
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def solve_ms(self) -> SolveTimes:
+        s = metrics.timing_stats(self.solve_s)
+        return SolveTimes(s["solve_ms_median"], s["solve_ms_mean"], s["solve_ms_p95"])
+
+
+def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0,
+                options: dict | None = None, env_kwargs: dict | None = None) -> EpisodeResult:
+    """Run ``controller`` for one episode of ``env`` (an env or a registered id).
+
+    The harness times every ``act()`` itself and computes every metric from the logged
+    true tips and targets (never from rewards). An env given by id is built with
+    ``env_kwargs`` and closed afterwards.
+    """
+    own = isinstance(env, str)
+    env_id = env if own else (env.spec.id if env.spec is not None else type(env.unwrapped).__name__)
+    if own:
+        env = gym.make(env, **(env_kwargs or {}))
+    try:
+        obs, info = env.reset(seed=seed, options=options)
+        spec = EpisodeSpec.from_env(env, controller.privileged)
+        controller.reset(spec)
+        tips, observed, targets = [info["tip"]], [info["observed_tip"]], [info["target"]]
+        times, inputs, solve = [info["time"]], [], []
+        diverged, n_clipped = False, 0
+        while True:
+            start = time.perf_counter()
+            u = controller.act(obs, info)
+            solve.append(time.perf_counter() - start)
+            obs, _, terminated, truncated, info = env.step(u)
+            inputs.append(np.clip(np.asarray(u, float), spec.u_low, spec.u_high))
+            n_clipped = info["clipped_total"]
+            if info["diverged"]:
+                diverged = True
+                break
+            tips.append(info["tip"])
+            observed.append(info["observed_tip"])
+            targets.append(info["target"])
+            times.append(info["time"])
+            if terminated or truncated:
+                break
+        unwrapped = env.unwrapped
+        result = EpisodeResult(
+            controller=controller.name, env_id=env_id, seed=seed, task=unwrapped.task,
+            t=np.asarray(times), tips=np.asarray(tips), observed=np.asarray(observed),
+            targets=np.asarray(targets), inputs=np.asarray(inputs), solve_s=np.asarray(solve),
+            n_clipped=n_clipped, diverged=diverged, privileged=controller.privileged)
+        result.metrics = {
+            **metrics.tracking_metrics(result.t, result.tips, result.targets, unwrapped.task,
+                                       unwrapped.tube_radius, unwrapped.robot.length_scale),
+            **metrics.timing_stats(result.solve_s),
+            "n_clipped": n_clipped, "diverged": diverged,
+            "completed": float(result.t[-1] / unwrapped.task.duration),
+        }
+        return result
+    finally:
+        if own:
+            env.close()

@@ -1,0 +1,1 @@
+"""The leaderboard: every controller on every task, through the one harness."""
