@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .features import (delay_embed, finite_difference, monomial_exponents, monomials,
+from .features import (_evaluator, delay_embed, finite_difference, monomial_exponents, monomials,
                        monomials_jacobian, nmte, static_delay_vector)
 
 
@@ -43,7 +43,8 @@ def rk4_autonomous(R: np.ndarray, exps: np.ndarray, r0: np.ndarray, n_steps: int
     out = np.empty(r.shape[:-1] + (n_steps + 1, r.shape[-1]))
     out[..., 0, :] = r
     h = dt / substeps
-    f = lambda x: monomials(x, exps) @ R.T  # noqa: E731
+    ev, RT = _evaluator(exps), np.ascontiguousarray(R.T)
+    f = lambda x: ev(x) @ RT  # noqa: E731
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n_steps):
             for _ in range(substeps):
@@ -159,7 +160,8 @@ class StaticSSM:
 
     # -- prediction and score ----------------------------------------------------------------
     def predict(self, y0: np.ndarray, n_steps: int) -> np.ndarray:
-        """Predicted centred delay vectors (n+1, dim y) from the centred delay vector y0."""
+        """Predicted centred delay vectors (..., n+1, dim y) from centred delay vectors
+        y0 (..., dim y)."""
         r = rk4_autonomous(self.R_, self.exps_r_, np.asarray(y0) @ self.V_, n_steps, self.dt_)
         return monomials(r, self.exps_w_) @ self.W_.T
 
@@ -168,7 +170,12 @@ class StaticSSM:
         ``which`` split of a DecaySet (or on a list of arrays)."""
         trajs, *_ = self._unpack(decays, which)
         Ys = [self.embed(t) for t in trajs]
-        preds = [self.predict(y[0], len(y) - 1) for y in Ys]
+        preds: list = [None] * len(Ys)
+        for n in {len(y) for y in Ys}:          # one batched integration per length
+            idx = [i for i, y in enumerate(Ys) if len(y) == n]
+            P = self.predict(np.stack([Ys[i][0] for i in idx]), n - 1)
+            for i, pi in zip(idx, P):
+                preds[i] = pi
         return nmte(preds, Ys)
 
     def linear_spectrum(self) -> np.ndarray:

@@ -1,0 +1,420 @@
+"""The soft trunk robot: a corotational FE model with 8 cables (``robots.md`` 1).
+
+Units inside: mm, kg, s (force mN, stiffness mN/mm, stress kPa). World frame z up,
+base clamped at z = 0, the trunk hanging along -z. Inputs u = [L0..L3, S0..S3], the
+cable tensions in mN, 0 <= u_i <= 800.
+
+Dynamics: M x'' = f(x) + f_g + B(x) u - C x', with f the corotational elastic force,
+M the lumped mass (42 g in all, by volume), f_g gravity, C = a M + b K_w Rayleigh
+damping (a = b = 0.1) on the warped stiffness K_w = R K0 R^T. One linearised implicit
+Euler step per dt (the reference model's semantics):
+
+    (M (1 + h a) + h (h + b) K_w) dv = h [f(x) + f_g + B u - a M v - (h + b) K_w v],
+    v <- v + dv,   x <- x + h v,
+
+with the banded Cholesky solve of :mod:`.fem`. The cable forces are explicit.
+
+State (``Trunk.state``): ``[x (3N), v (3N), q (4E')]``: node positions [mm] and
+velocities [mm/s] of all N nodes (the FE phase space, n = 6N; ``fe_state``), then the
+rotation cache (one unit quaternion per tet that has a free node) that makes the
+warm-started polar decomposition, hence the trajectory, reproducible bit for bit
+after a state is restored. Assigning a state of length 6N recomputes the rotations.
+
+Matrices for TPWL (``mass_matrix``, ``tangent_stiffness``, ``damping_matrix``,
+``input_matrix``) are over the free DOFs: ``x.ravel()[free_dofs]``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.linalg import splu
+
+from ..base import Robot, SimulationDiverged
+from . import fem
+from .cables import N_CABLES, Cables
+from .mesh import TrunkMesh, build_mesh, tet_quality
+
+_REST_CACHE: dict = {}
+
+
+class Trunk(Robot):
+    """The cable-driven soft trunk (see the module docstring).
+
+    Args:
+        ds, ds_flank, n_rings: mesh resolution (:func:`.mesh.build_mesh`); the
+            default mesh has 817 nodes in 43 layers of 19.
+        E: Young's modulus [kPa]; nu: Poisson ratio.
+        mass: total mass [kg], lumped at the nodes by volume.
+        rayleigh: (a [1/s], b [s]) of C = a M + b K_w.
+        gravity: gravitational acceleration along -z [mm/s^2] (0 for none).
+        dt: step [s].
+        polar_iters: Mueller iterations per tet per step (warm-started).
+        mesh: a prebuilt :class:`.mesh.TrunkMesh` (overrides the resolution).
+    """
+
+    name = "trunk"
+    n_u = N_CABLES
+    n_w = 3
+    units = "mm"
+    input_units = "mN"
+    length_scale = 195.0
+
+    def __init__(self, ds: float = 6.0, ds_flank: float = 3.45, n_rings: int = 2,
+                 E: float = 450.0, nu: float = 0.45, mass: float = 0.042,
+                 rayleigh: tuple[float, float] = (0.1, 0.1), gravity: float = 9810.0,
+                 dt: float = 0.01, polar_iters: int = 2,
+                 mesh: TrunkMesh | None = None) -> None:
+        super().__init__()
+        if dt <= 0 or E <= 0 or not 0 <= nu < 0.5 or mass <= 0 or polar_iters < 1:
+            raise ValueError("need dt > 0, E > 0, 0 <= nu < 0.5, mass > 0, polar_iters >= 1")
+        self.dt = float(dt)
+        self.u_low = np.zeros(N_CABLES)
+        self.u_high = np.full(N_CABLES, 800.0)
+        self.mesh = mesh if mesh is not None else build_mesh(ds, ds_flank, n_rings)
+        m = self.mesh
+        if not np.all(m.fixed[:m.n_fixed]) or m.n_fixed == 0:
+            raise ValueError("the clamped nodes must be a non-empty prefix of the nodes")
+        q = tet_quality(m.nodes, m.tets)
+        if q.min() <= 0:
+            raise ValueError(f"mesh has an inverted or degenerate tet (quality {q.min():.3g})")
+        self.params = dict(ds=ds, ds_flank=ds_flank, n_rings=n_rings, E=E, nu=nu,
+                           mass=mass, rayleigh=tuple(rayleigh), gravity=gravity,
+                           mesh_id=id(mesh) if mesh is not None else None)
+        self.mu, self.lam = fem.lame(E, nu)
+        self.alpha, self.beta = map(float, rayleigh)
+        self.polar_iters = int(polar_iters)
+        self.n_fixed = m.n_fixed
+        self.n_nodes = m.n_nodes
+        self.tip_node = m.tip_node
+        # tets touching a free node carry all the physics
+        active = (m.tets >= self.n_fixed).any(axis=1)
+        self.tets = np.ascontiguousarray(m.tets[active])
+        self.g, self.vol = fem.reference_gradients(m.nodes, self.tets)
+        vol_all = fem.reference_gradients(m.nodes, m.tets)[1]
+        # lumped mass: each tet's share rho V / 4 to its nodes (total = mass)
+        rho = mass / vol_all.sum()
+        self.m_node = np.zeros(m.n_nodes)
+        np.add.at(self.m_node, m.tets.ravel(), np.repeat(rho * vol_all / 4.0, 4))
+        self.f_grav = np.zeros((m.n_nodes, 3))
+        self.f_grav[:, 2] = -gravity * self.m_node
+        self.cables = Cables(m.nodes, m.tets)
+        nf = m.n_nodes - self.n_fixed
+        self.n_free = 3 * nf
+        self.free_dofs = np.arange(3 * self.n_fixed, 3 * m.n_nodes)
+        self.m_free = np.repeat(self.m_node[self.n_fixed:], 3)
+        self.kd = m.half_bandwidth()
+        self._ab = np.zeros((self.kd + 1, self.n_free), order="F")
+        self._no_ab = np.zeros((1, 0), order="F")
+        self._f = np.zeros((m.n_nodes, 3))
+        self._kv = np.zeros((m.n_nodes, 3))
+        self._pattern = fem.SparsePattern(self.tets, self.n_fixed, m.n_nodes)
+        self.x = m.nodes.copy()
+        self.v = np.zeros_like(self.x)
+        self.q = np.zeros((len(self.tets), 4))
+        self.q[:, 0] = 1.0
+        self.timing = None          # set to a dict to accumulate per-phase seconds
+        self._rest = self._rest_state()
+        self.reset()
+
+    # -- forces --------------------------------------------------------------------
+    def _exact_rotations(self, x: np.ndarray, q: np.ndarray) -> float:
+        """Exact polar rotations at positions x into q; returns min det F."""
+        return fem.element_pass(x, self.v * 0.0, self.tets, self.g, self.vol, self.mu,
+                                self.lam, q, 0, self.n_fixed, 0.0, self._no_ab,
+                                self._f, self._kv)
+
+    def _total_force(self, x: np.ndarray, u: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """f(x) + f_g + B(x) u (N, 3) [mN] with exact rotations (stored in q)."""
+        jmin = self._exact_rotations(x, q)
+        if not jmin > 0:
+            raise SimulationDiverged(f"trunk: inverted element (det F = {jmin:.3g})")
+        f = self._f + self.f_grav
+        self.cables.forces(x, u, f)
+        return f
+
+    def _potential(self, x: np.ndarray, u: np.ndarray, q: np.ndarray) -> float:
+        """Total potential energy [uJ]: elastic + gravity + sum_i u_i L_i(x)."""
+        self._exact_rotations(x, q)
+        el = fem.elastic_energy(x, self.tets, self.g, self.vol, self.mu, self.lam, q)
+        return el - float(np.sum(self.f_grav * x)) + float(u @ self.cables.lengths(x))
+
+    def _stiffness(self, x: np.ndarray, q: np.ndarray, consistent: bool = True,
+                   u: np.ndarray | None = None) -> sparse.csr_matrix:
+        """-d(force)/dx over the free DOFs [mN/mm] at x with rotations q:
+        consistent tangent (or K_w) plus the cable stiffness for tensions u."""
+        blocks = np.empty((len(self.tets), 12, 12))
+        fem.tangent_blocks(x, self.tets, self.g, self.vol, self.mu, self.lam, q,
+                           consistent, blocks)
+        K = self._pattern.assemble(blocks)
+        if u is not None and np.any(u > 0):
+            r, c, b = self.cables.hessian_blocks(x, u)
+            keep = (r >= self.n_fixed) & (c >= self.n_fixed)
+            r, c, b = r[keep] - self.n_fixed, c[keep] - self.n_fixed, b[keep]
+            rows = np.broadcast_to(3 * r[:, None, None] + np.arange(3)[None, :, None], b.shape)
+            cols = np.broadcast_to(3 * c[:, None, None] + np.arange(3)[None, None, :], b.shape)
+            K = K + sparse.csr_matrix((b.ravel(), (rows.ravel(), cols.ravel())),
+                                      shape=K.shape)
+        return K
+
+    # -- statics -------------------------------------------------------------------
+    def _newton(self, x: np.ndarray, u: np.ndarray, q: np.ndarray, tol: float = 1e-7,
+                max_iter: int = 60) -> np.ndarray:
+        """Newton with the consistent tangent and a backtracking line search on the
+        potential energy, from positions x; returns the static positions."""
+        x = x.copy()
+        nf = self.n_fixed
+        for it in range(max_iter):
+            f = self._total_force(x, u, q)
+            r = f[nf:].ravel()
+            if np.max(np.abs(r)) < tol:
+                return x
+            K = self._stiffness(x, q, True, u)
+            try:
+                dx = splu(K.tocsc()).solve(r)
+                descent = r @ dx > 0
+            except RuntimeError:
+                descent = False
+            if not descent:       # indefinite tangent: fall back to K_w (SPD)
+                dx = splu(self._stiffness(x, q, False, u).tocsc()).solve(r)
+            p0 = self._potential(x, u, q)
+            alpha, slope = 1.0, r @ dx
+            qt = q.copy()
+            while True:
+                xt = x.copy()
+                xt[nf:] += alpha * dx.reshape(-1, 3)
+                try:
+                    ok = self._exact_rotations(xt, qt) > 0
+                    pt = self._potential(xt, u, qt) if ok else np.inf
+                except Exception:
+                    pt = np.inf
+                if pt <= p0 - 1e-4 * alpha * slope or abs(alpha * slope) < 1e-9 * (1 + abs(p0)):
+                    break
+                alpha *= 0.5
+                if alpha < 1e-6:
+                    break
+            x = xt
+        f = self._total_force(x, u, q)
+        res = np.max(np.abs(f[nf:]))
+        if res > 1e3 * tol:
+            raise RuntimeError(f"trunk: static solve did not converge (|r| = {res:.3g} mN)")
+        return x
+
+    def _rest_state(self) -> np.ndarray:
+        """The gravity equilibrium under zero input (cached per parameter set)."""
+        key = tuple(sorted((k, str(v)) for k, v in self.params.items()))
+        if key in _REST_CACHE:
+            return _REST_CACHE[key].copy()
+        x = self.mesh.nodes.copy()
+        q = self.q.copy()
+        u0 = np.zeros(N_CABLES)
+        fg = self.f_grav.copy()
+        for lam in (0.25, 0.5, 0.75, 1.0):       # load stepping on gravity
+            self.f_grav = lam * fg
+            x = self._newton(x, u0, q)
+        self.f_grav = fg
+        state = self._pack(x, np.zeros_like(x), q)
+        _REST_CACHE[key] = state.copy()
+        return state
+
+    def equilibrium(self, u, start=None) -> np.ndarray:
+        """The static state (zero velocity) under constant tensions ``u`` [mN].
+
+        Newton with the consistent tangent from the gravity rest state (or the
+        given ``start`` state), with load stepping (increments of at most 100 mN
+        per cable). Returns a full state (see the module docstring).
+        """
+        u, _ = self.check_input(u)
+        x0, _, q0 = self._unpack(self._rest if start is None else np.asarray(start, float))
+        n = max(1, int(np.ceil(np.max(u) / 100.0)))
+        x, q = x0.copy(), q0.copy()
+        for k in range(1, n + 1):
+            x = self._newton(x, u * k / n, q)
+        return self._pack(x, np.zeros_like(x), q)
+
+    # -- the Robot contract ----------------------------------------------------------
+    def reset(self) -> None:
+        self.state = self._rest
+        self.time = 0.0
+
+    def step(self, u) -> int:
+        u, n_clipped = self.check_input(u)
+        h, a, b = self.dt, self.alpha, self.beta
+        nf = self.n_fixed
+        tm = self.timing
+        if tm is not None:
+            import time
+            t0 = time.perf_counter()
+        ab = self._ab
+        ab[:] = 0.0
+        q = self.q.copy()
+        jmin = fem.element_pass(self.x, self.v, self.tets, self.g, self.vol, self.mu,
+                                self.lam, q, self.polar_iters, nf, h * (h + b), ab,
+                                self._f, self._kv)
+        if not jmin > 0:
+            raise SimulationDiverged(
+                f"trunk: inverted element (det F = {jmin:.3g}) at t = {self.time:.3f} s")
+        if tm is not None:
+            t1 = time.perf_counter()
+        f = self._f
+        f += self.f_grav
+        self.cables.forces(self.x, u, f)
+        rhs = h * (f[nf:].ravel() - a * self.m_free * self.v[nf:].ravel()
+                   - (h + b) * self._kv[nf:].ravel())
+        ab[0] += self.m_free * (1.0 + h * a)
+        if tm is not None:
+            t2 = time.perf_counter()
+        try:
+            dv = fem.banded_solve(ab, rhs)
+        except np.linalg.LinAlgError as exc:
+            raise SimulationDiverged(f"trunk: {exc} at t = {self.time:.3f} s") from None
+        if tm is not None:
+            t3 = time.perf_counter()
+        v = self.v.copy()
+        v[nf:] += dv.reshape(-1, 3)
+        x = self.x + h * v
+        if not (np.all(np.isfinite(x)) and np.max(np.abs(v)) < 1e6):
+            raise SimulationDiverged(f"trunk: non-finite or exploding state at "
+                                     f"t = {self.time:.3f} s")
+        self.x, self.v, self.q = x, v, q
+        self.time += self.dt
+        if tm is not None:
+            t4 = time.perf_counter()
+            for k, d in (("elements", t1 - t0), ("forces_rhs", t2 - t1),
+                         ("factor_solve", t3 - t2), ("update", t4 - t3)):
+                tm[k] = tm.get(k, 0.0) + d
+            tm["steps"] = tm.get("steps", 0) + 1
+        return n_clipped
+
+    def tip(self) -> np.ndarray:
+        """Tip displacement from the gravity rest state [mm], z up."""
+        n = self.tip_node
+        return self.x[n] - self._rest[3 * n:3 * n + 3]
+
+    def tip_position(self) -> np.ndarray:
+        """Absolute tip position in the world frame [mm] (base at the origin)."""
+        return self.x[self.tip_node].copy()
+
+    def _pack(self, x, v, q) -> np.ndarray:
+        return np.concatenate([x.ravel(), v.ravel(), q.ravel()])
+
+    def _unpack(self, s: np.ndarray):
+        n3 = 3 * self.n_nodes
+        x = s[:n3].reshape(-1, 3).copy()
+        v = s[n3:2 * n3].reshape(-1, 3).copy()
+        if s.size == 2 * n3:
+            q = np.zeros((len(self.tets), 4))
+            q[:, 0] = 1.0
+            self._exact_rotations(x, q)
+        else:
+            q = s[2 * n3:].reshape(-1, 4).copy()
+        return x, v, q
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._pack(self.x, self.v, self.q)
+
+    @state.setter
+    def state(self, value) -> None:
+        value = np.asarray(value, dtype=float)
+        n3 = 3 * self.n_nodes
+        if value.ndim != 1 or value.size not in (2 * n3, 2 * n3 + 4 * len(self.tets)):
+            raise ValueError(f"trunk state must have {2 * n3} or "
+                             f"{2 * n3 + 4 * len(self.tets)} entries, got {value.shape}")
+        if not np.all(np.isfinite(value)):
+            raise ValueError("trunk state must be finite")
+        self.x, self.v, self.q = self._unpack(value)
+
+    @property
+    def fe_state(self) -> np.ndarray:
+        """The FE phase-space state [x (3N) mm, v (3N) mm/s] (n = 6N), a copy."""
+        return np.concatenate([self.x.ravel(), self.v.ravel()])
+
+    # -- matrices for TPWL ------------------------------------------------------------
+    def _positions(self, state) -> tuple[np.ndarray, np.ndarray]:
+        x, _, q = self._unpack(np.asarray(state, float))
+        self._exact_rotations(x, q)
+        return x, q
+
+    def mass_matrix(self) -> sparse.csr_matrix:
+        """Lumped mass M over the free DOFs [kg] (diagonal)."""
+        return sparse.diags(self.m_free).tocsr()
+
+    def tangent_stiffness(self, state=None, u=None) -> sparse.csr_matrix:
+        """Consistent tangent K = -d(f + B u)/dx over the free DOFs [mN/mm] at
+        ``state`` (default: the current one), including the cable stiffness for
+        tensions ``u`` [mN] (default none)."""
+        x, q = self._positions(self.state if state is None else state)
+        return self._stiffness(x, q, True, None if u is None else np.asarray(u, float))
+
+    def warped_stiffness(self, state=None) -> sparse.csr_matrix:
+        """K_w = R K0 R^T over the free DOFs [mN/mm] (the implicit step's matrix)."""
+        x, q = self._positions(self.state if state is None else state)
+        return self._stiffness(x, q, False)
+
+    def damping_matrix(self, state=None) -> sparse.csr_matrix:
+        """Rayleigh damping C = a M + b K_w over the free DOFs [kg/s]."""
+        return (self.alpha * self.mass_matrix()
+                + self.beta * self.warped_stiffness(state)).tocsr()
+
+    def input_matrix(self, state=None) -> np.ndarray:
+        """B(x) = d force / d u over the free DOFs, (n_free, 8) [mN per mN]."""
+        x, _ = self._positions(self.state if state is None else state)
+        return self.cables.input_matrix(x)[self.n_fixed:].reshape(self.n_free, N_CABLES)
+
+    def force(self, state=None, u=None) -> np.ndarray:
+        """Total static force f(x) + f_g + B(x) u over the free DOFs [mN]."""
+        x, q = self._positions(self.state if state is None else state)
+        u = np.zeros(N_CABLES) if u is None else np.asarray(u, float)
+        return self._total_force(x, u, q)[self.n_fixed:].ravel()
+
+    # -- analysis ---------------------------------------------------------------------
+    def energy(self) -> float:
+        """Kinetic + elastic + gravitational energy [uJ] (gravity zero at z = 0)."""
+        q = self.q.copy()
+        el = fem.elastic_energy(self.x, self.tets, self.g, self.vol, self.mu, self.lam, q)
+        kin = 0.5 * float(np.sum(self.m_node[:, None] * self.v ** 2))
+        return kin + el - float(np.sum(self.f_grav * self.x))
+
+    def min_volume_ratio(self) -> float:
+        """Smallest det F over the tets (<= 0: an inverted element)."""
+        q = self.q.copy()
+        return float(fem.element_pass(self.x, self.v, self.tets, self.g, self.vol,
+                                      self.mu, self.lam, q, 1, self.n_fixed, 0.0,
+                                      self._no_ab, np.zeros_like(self.x),
+                                      np.zeros_like(self.x)))
+
+    def linear_spectrum(self, state=None, k: int = 8, sigma: complex = 0.0):
+        """The k eigenvalues [1/s] nearest ``sigma`` of the linearisation
+        M x'' + C x' + K x = 0 at ``state`` (default: the rest state), K the
+        consistent tangent and C = a M + b K_w; sorted by |Im|, then Re."""
+        from scipy.sparse.linalg import eigs
+        state = self._rest if state is None else state
+        K = self.tangent_stiffness(state)
+        C = self.damping_matrix(state)
+        minv = sparse.diags(1.0 / self.m_free)
+        n = self.n_free
+        A = sparse.bmat([[None, sparse.identity(n)], [-minv @ K, -minv @ C]]).tocsc()
+        vals = eigs(A.astype(complex), k=k, sigma=sigma, return_eigenvectors=False)
+        return vals[np.lexsort((vals.real, np.abs(vals.imag)))]
+
+    # -- rendering ----------------------------------------------------------------------
+    def skeleton(self) -> list[np.ndarray]:
+        """Polylines [mm] of the deformed body in the world frame (z up): the
+        centreline (layer centres), closed outer rings at the base, every other
+        notch neck and the tip, and the 8 cables (L0..L3, S0..S3)."""
+        m = self.mesh
+        x = self.x
+        lines = [x[np.arange(len(m.layer_s)) * m.nodes_per_layer]]
+        for layer in self._ring_layers():
+            ring = m.outer_ring(layer)
+            lines.append(x[np.append(ring, ring[0])])
+        lines.extend(self.cables.polylines(x))
+        return lines
+
+    def _ring_layers(self) -> list[int]:
+        if not hasattr(self, "_rings"):
+            s = self.mesh.layer_s
+            from .mesh import notch_centres
+            targets = [0.0, *notch_centres()[::2] + 3.45, s[-1]]
+            self._rings = sorted({int(np.argmin(np.abs(s - t))) for t in targets})
+        return self._rings

@@ -1,0 +1,111 @@
+"""Interpolating static-SSM coefficients over the static points (methods.md, eqs. midw, poly_reg).
+
+Both interpolants act on a stack of flattened coefficient sets Z (N, P) at grid
+coordinates Q (N, g) and are evaluated for one query q (g,) or a batch (K, g), giving
+(P,) or (K, P).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .features import monomial_exponents, monomials
+
+
+class MIDW:
+    """Modified inverse distance weighting (eq. midw).
+
+    Z(q) = sum_i a_i Z_i, a_i proportional to (max(0, R - d_i) / (R d_i))^l with
+    d_i = ||q - q_i||, over the ``k`` nearest static points, R the largest of their
+    distances (the reference code's choice: k = 8, l = 2). A query on a node returns the
+    node's value exactly; if every weight vanishes (all k neighbours equidistant) the
+    k neighbours get equal weights.
+    """
+
+    def __init__(self, k: int = 8, l: float = 2.0, radius: float | None = None) -> None:
+        self.k, self.l, self.radius = int(k), float(l), radius
+
+    def fit(self, Q, Z) -> "MIDW":
+        self.Q_ = np.asarray(Q, dtype=float)
+        self.Z_ = np.asarray(Z, dtype=float).reshape(self.Q_.shape[0], -1)
+        return self
+
+    def weights(self, q) -> np.ndarray:
+        """The convex weights a (K, N) of the queries q (K, g) (or (N,) for one query)."""
+        q = np.asarray(q, dtype=float)
+        single = q.ndim == 1
+        q = np.atleast_2d(q)
+        N = self.Q_.shape[0]
+        k = min(self.k, N)
+        d = np.linalg.norm(q[:, None, :] - self.Q_[None], axis=-1)        # (K, N)
+        nn = np.argsort(d, axis=1)[:, :k]
+        dn = np.take_along_axis(d, nn, axis=1)
+        R = dn[:, -1:] if self.radius is None else np.full((len(q), 1), float(self.radius))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = (np.maximum(0.0, R - dn) / (R * dn)) ** self.l
+        hit = dn <= 1e-12 * np.maximum(1.0, R)
+        w = np.where(hit.any(axis=1, keepdims=True), hit.astype(float), w)
+        bad = ~np.isfinite(w).all(axis=1) | (w.sum(axis=1) <= 0)
+        w[bad] = 1.0
+        w /= w.sum(axis=1, keepdims=True)
+        a = np.zeros_like(d)
+        np.put_along_axis(a, nn, w, axis=1)
+        return a[0] if single else a
+
+    def __call__(self, q) -> np.ndarray:
+        return self.weights(q) @ self.Z_
+
+
+class QPR:
+    """Polynomial regression of the coefficients over q (eq. poly_reg), degree ``degree``
+    (2: quadratic, basis 1, q_i, q_i q_j), least squares on the static points."""
+
+    def __init__(self, degree: int = 2) -> None:
+        self.degree = int(degree)
+
+    def _basis(self, q: np.ndarray) -> np.ndarray:
+        return monomials(q, self.exps_)
+
+    def fit(self, Q, Z) -> "QPR":
+        Q = np.asarray(Q, dtype=float)
+        Z = np.asarray(Z, dtype=float).reshape(Q.shape[0], -1)
+        self.exps_ = monomial_exponents(Q.shape[1], self.degree, min_degree=0)
+        # the basis includes the constant: monomials() evaluates degree 0 as 1
+        self.center_ = Q.mean(axis=0)
+        self.scale_ = np.maximum(Q.std(axis=0), 1e-12)
+        A = self._design(Q)
+        if A.shape[0] < A.shape[1]:
+            raise ValueError(f"QPR of degree {self.degree} in {Q.shape[1]} coordinates needs "
+                             f">= {A.shape[1]} static points, got {A.shape[0]}")
+        self.C_, *_ = np.linalg.lstsq(A, Z, rcond=None)                     # (n_basis, P)
+        return self
+
+    def _design(self, q: np.ndarray) -> np.ndarray:
+        x = (np.atleast_2d(q) - self.center_) / self.scale_
+        out = np.ones(x.shape[:-1] + (self.exps_.shape[0],))
+        for j, e in enumerate(self.exps_):
+            out[..., j] = np.prod(x ** e, axis=-1)
+        return out
+
+    def __call__(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        out = self._design(q) @ self.C_
+        return out[0] if q.ndim == 1 else out
+
+
+def make_interpolant(name: str, **kw):
+    """"midw" -> :class:`MIDW`, "qpr" -> :class:`QPR`."""
+    name = name.lower()
+    if name == "midw":
+        return MIDW(**kw)
+    if name == "qpr":
+        return QPR(**kw)
+    raise ValueError(f"unknown interpolation {name!r} (midw or qpr)")
+
+
+def procrustes(V: np.ndarray, V_ref: np.ndarray) -> np.ndarray:
+    """The orthogonal Q (d x d) minimising ||V Q - V_ref||_F (orthogonal Procrustes)."""
+    U, _, Wt = np.linalg.svd(V.T @ V_ref)
+    return U @ Wt
+
+
+__all__ = ["MIDW", "QPR", "make_interpolant", "procrustes"]
