@@ -2,6 +2,7 @@
 from .base import Controller, EpisodeSpec, ZeroInput
 from .harness import EpisodeResult, SolveTimes, run_episode
 from .quasi_static import QuasiStaticPD
+from .sb3_policy import SB3Policy
 
-__all__ = ["Controller", "EpisodeSpec", "ZeroInput", "QuasiStaticPD", "EpisodeResult",
+__all__ = ["Controller", "EpisodeSpec", "ZeroInput", "QuasiStaticPD", "SB3Policy", "EpisodeResult",
            "SolveTimes", "run_episode"]

@@ -75,3 +75,22 @@ def test_same_seed_same_result_with_noise():
     np.testing.assert_array_equal(a.tips, b.tips)
     c = run_episode(QuasiStaticPD(), ENV, seed=5, env_kwargs=kw)
     assert not np.array_equal(a.tips, c.tips)
+
+
+def test_sb3_model_as_controller():
+    from stable_baselines3 import PPO
+
+    from assm_gym.tasks import PerlinBox
+    from controllers import SB3Policy
+    env = gym.make(ENV)
+    model = PPO("MlpPolicy", env, seed=0, n_steps=64, batch_size=32, device="cpu")
+    policy = SB3Policy(model, name="ppo")
+    r = run_episode(policy, env, seed=0, options={"task": PerlinBox(period=0.2)})
+    obs, _ = env.reset(seed=0, options={"task": PerlinBox(period=0.2)})
+    expected = np.clip(model.predict(obs, deterministic=True)[0], -10, 10)
+    np.testing.assert_allclose(r.inputs[0], expected, rtol=1e-6)
+    assert r.inputs.shape == (20, 2) and np.all(np.abs(r.inputs) <= 10)
+    wrong = PPO("MlpPolicy", gym.make("assm_gym/DoublePendulum-Track-v0", preview=(1,)),
+                seed=0, n_steps=64, batch_size=32, device="cpu")
+    with pytest.raises(ValueError, match="observes shape"):
+        run_episode(SB3Policy(wrong), env, seed=0)
