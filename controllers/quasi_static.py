@@ -7,36 +7,55 @@ from .base import Controller, EpisodeSpec
 
 
 class QuasiStaticPD(Controller):
-    """u = u_s(Gamma) + G(Gamma) (kp e + kd de/dt), clipped to the input box.
+    """u = u_s(Gamma) + J^+ (kp e + kd de/dt), clipped to the input box.
 
-    u_s is the simulator's static inverse (the input whose equilibrium tip is the
-    target Gamma(t)); G = du_s/dz, by central differences of u_s, maps the workspace
-    error e = Gamma - z (observed tip z) to inputs. kp is dimensionless, kd in seconds.
+    u_s(Gamma) is the static inverse: the input whose equilibrium tip is the target
+    Gamma(t). It is tracked by ``newton_iters`` damped Gauss-Newton steps per control
+    step on the simulator's ``static_tip(u)``, warm-started from the previous step
+    (the target moves slowly). J = d static_tip / du at u_s, by forward differences;
+    J^+ = J^T (J J^T + lam I)^-1 is its damped pseudo-inverse, which picks the smallest
+    input change when the robot has more inputs than workspace coordinates; lam, a
+    share ``damping`` of trace(J J^T), keeps the nearly unreachable directions (the
+    inextensible arms' radial one) from demanding huge inputs.
+    e = Gamma - z, z the observed tip; kp is dimensionless, kd in seconds.
     Privileged: it uses the simulator's statics, which a data-driven method must learn.
     """
 
     name = "quasi-static-pd"
     privileged = True
 
-    def __init__(self, kp: float = 2.0, kd: float = 0.3, fd_step: float = 1e-4) -> None:
-        self.kp, self.kd, self.fd_step = float(kp), float(kd), float(fd_step)
+    def __init__(self, kp: float = 2.0, kd: float = 0.3, newton_iters: int = 2,
+                 fd_step: float = 1e-6, damping: float = 1e-2) -> None:
+        self.kp, self.kd = float(kp), float(kd)
+        self.newton_iters, self.fd_step, self.damping = int(newton_iters), float(fd_step), float(damping)
 
     def reset(self, spec: EpisodeSpec) -> None:
         super().reset(spec)
         if spec.robot is None:
             raise ValueError("QuasiStaticPD needs the simulator (privileged spec)")
         self._e_prev = None
+        self._u_s = np.clip(np.zeros(spec.n_u), spec.u_low, spec.u_high)
 
-    def _gain(self, z: np.ndarray) -> np.ndarray:
-        r, h = self.spec.robot, self.fd_step
-        cols = [(r.static_input(z + h * e) - r.static_input(z - h * e)) / (2 * h)
-                for e in np.eye(len(z))]
-        return np.stack(cols, axis=-1)
+    def _pinv_jacobian(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Damped pseudo-inverse of d static_tip / du at ``u`` (whose tip is ``z``)."""
+        r = self.spec.robot
+        h = self.fd_step * np.maximum(1.0, self.spec.u_high - self.spec.u_low)
+        J = np.stack([(r.static_tip(u + h[k] * e) - z) / h[k]
+                      for k, e in enumerate(np.eye(len(u)))], axis=-1)
+        JJt = J @ J.T
+        lam = self.damping * max(np.trace(JJt), 1e-300)
+        return J.T @ np.linalg.inv(JJt + lam * np.eye(len(JJt)))
 
     def act(self, obs, info):
         tip, target, _ = self.spec.split(obs)
+        r, lo, hi = self.spec.robot, self.spec.u_low, self.spec.u_high
+        u_s = self._u_s
+        for _ in range(self.newton_iters):
+            z_s = r.static_tip(u_s)
+            G = self._pinv_jacobian(u_s, z_s)
+            u_s = np.clip(u_s + G @ (target - z_s), lo, hi)
+        self._u_s = u_s
         e = target - tip
         de = np.zeros_like(e) if self._e_prev is None else (e - self._e_prev) / self.spec.dt
         self._e_prev = e
-        u = self.spec.robot.static_input(target) + self._gain(target) @ (self.kp * e + self.kd * de)
-        return np.clip(u, self.spec.u_low, self.spec.u_high)
+        return np.clip(u_s + G @ (self.kp * e + self.kd * de), lo, hi)

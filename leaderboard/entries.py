@@ -10,15 +10,16 @@ from typing import Callable
 
 from controllers import Controller, QuasiStaticPD, ZeroInput
 
-PENDULUM = ("assm_gym/DoublePendulum-Track-v0",)
+TRACKS = ("assm_gym/DoublePendulum-Track-v0", "assm_gym/ShortArm-Trifolium-v0",
+          "assm_gym/LongArm-Spiral-v0")
 
 ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
-    "zero-input": (lambda env_id: ZeroInput(), PENDULUM),
-    "quasi-static-pd": (lambda env_id: QuasiStaticPD(), PENDULUM),
+    "zero-input": (lambda env_id: ZeroInput(), TRACKS),
+    "quasi-static-pd": (lambda env_id: QuasiStaticPD(), TRACKS),
 }
 
 # env id -> the controller whose ISE is the denominator of the relative ISE.
-REFERENCE: dict[str, str] = {env_id: "quasi-static-pd" for env_id in PENDULUM}
+REFERENCE: dict[str, str] = {env_id: "quasi-static-pd" for env_id in TRACKS}
 
 
 def make_controller(name: str, env_id: str) -> Controller:

@@ -7,4 +7,8 @@ from __future__ import annotations
 ENVS: dict[str, tuple[str, str, dict]] = {
     "DoublePendulum-Track-v0": ("double_pendulum", "pendulum_track", {}),
     "DoublePendulum-Random-v0": ("double_pendulum", "pendulum_random", {}),
+    "ShortArm-Trifolium-v0": ("short_arm", "trifolium", {}),
+    "ShortArm-Random-v0": ("short_arm", "short_arm_random", {}),
+    "LongArm-Spiral-v0": ("long_arm", "spiral", {}),
+    "LongArm-Random-v0": ("long_arm", "long_arm_random", {}),
 }

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
@@ -36,14 +37,17 @@ class Renderer:
         self._task = None
         self._moving = []
 
-    def _setup(self, task, skeleton: list[np.ndarray]) -> None:
-        """Draw and cache the static background for ``task``."""
+    def _setup(self, task, skeleton: list[np.ndarray], tube_radius: float) -> None:
+        """Draw and cache the static background for ``task``: track, tube, obstacles."""
         for ax in self.work_axes + [self.body_ax]:
-            for artist in list(ax.patches) + list(ax.lines) + list(ax.texts):
+            for artist in list(ax.patches) + list(ax.lines) + list(ax.texts) + list(ax.collections):
                 artist.remove()
         _, g = task.samples(2001)
         self._path, self._dot = [], []
         for ax, (i, j) in zip(self.work_axes, self.views):
+            ax.add_collection(PatchCollection(  # the tube's projection: discs along the track
+                [Circle((p[i], p[j]), tube_radius) for p in g[::10]],
+                facecolor="0.6", edgecolor="none", alpha=0.04))
             ax.plot(g[:, i], g[:, j], "k--", lw=0.8)
             for s in task.obstacles:
                 ax.add_patch(Circle((s.center[i], s.center[j]), s.radius, color="r", alpha=0.3))
@@ -64,10 +68,11 @@ class Renderer:
         self._background = self.canvas.copy_from_bbox(self.fig.bbox)
         self._task = task
 
-    def draw(self, task, tips: np.ndarray, skeleton: list[np.ndarray], time: float) -> np.ndarray:
+    def draw(self, task, tips: np.ndarray, skeleton: list[np.ndarray], time: float,
+             tube_radius: float) -> np.ndarray:
         """One frame as an ``H x W x 3`` uint8 array."""
         if task is not self._task or len(skeleton) != len(self._body):
-            self._setup(task, skeleton)
+            self._setup(task, skeleton, tube_radius)
         self.canvas.restore_region(self._background)
         target = task(time)
         for k, (i, j) in enumerate(self.views):

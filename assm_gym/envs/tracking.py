@@ -145,7 +145,7 @@ class TrackingEnv(gym.Env):
         if self._renderer is None:
             self._renderer = Renderer(self.robot.n_w, self.robot.units)
         return self._renderer.draw(self.task, np.asarray(self._tips), self.robot.skeleton(),
-                                   self._k * self.dt)
+                                   self.time, self.tube_radius)
 
     def close(self):
         if self._renderer is not None:

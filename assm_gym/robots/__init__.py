@@ -12,6 +12,9 @@ from .base import Robot, SimulationDiverged
 
 ROBOTS = {
     "double_pendulum": "assm_gym.robots.double_pendulum:DoublePendulum",
+    "trunk": "assm_gym.robots.trunk:Trunk",
+    "short_arm": "assm_gym.robots.arm:ShortArm",
+    "long_arm": "assm_gym.robots.arm:LongArm",
 }
 
 

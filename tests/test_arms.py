@@ -1,0 +1,367 @@
+"""The soft elastic arms (PyElastica Cosserat rods) against mechanics and the contract."""
+import math
+import time
+
+import numpy as np
+import pytest
+
+from assm_gym.robots import ROBOTS, SimulationDiverged, make_robot
+from assm_gym.robots.arm import LongArm, ShortArm
+
+ARMS = ["short_arm", "long_arm"]
+
+
+def _random_couples(arm, rng, scale=1.0):
+    """Per-point couples uniform in the disk of radius scale * bound [N m]."""
+    r = arm.torque_limit * scale * np.sqrt(rng.uniform(size=arm.n_points))
+    a = rng.uniform(0.0, 2 * np.pi, arm.n_points)
+    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1).ravel()
+
+
+def _tip_frequency(tips, dt):
+    """First-mode frequency [Hz] from the zero crossings of the tip's x coordinate."""
+    x = tips[:, 0]
+    t = np.arange(len(x)) * dt
+    i = np.nonzero(np.sign(x[:-1]) * np.sign(x[1:]) < 0)[0]
+    tc = t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
+    assert len(tc) >= 4, "too few oscillations recorded"
+    return 1.0 / (2.0 * np.mean(np.diff(tc)))
+
+
+# ----------------------------------------------------------------------- the contract
+@pytest.mark.parametrize("name", ARMS)
+def test_registered_with_the_papers_parameters(name):
+    assert name in ROBOTS
+    arm = make_robot(name)
+    spec = {"short_arm": (1.0, 10e6, 7.0, 3, 15.0), "long_arm": (3.0, 20e6, 5.0, 4, 3.0)}[name]
+    L, E, nu, n_points, bound = spec
+    assert (arm.name, arm.n_w, arm.units, arm.input_units) == (name, 3, "m", "N m")
+    assert arm.n_u == 2 * n_points and arm.n_points == n_points
+    assert arm.length_scale == L and arm.spec.youngs_modulus == E and arm.spec.dissipation == nu
+    np.testing.assert_array_equal(arm.u_high, np.full(arm.n_u, bound))
+    np.testing.assert_array_equal(arm.u_low, -arm.u_high)
+    assert arm.dt == pytest.approx(0.02) and arm.n_elem == 20
+    assert arm.n_substeps * arm.substep_dt == pytest.approx(arm.dt)
+    assert arm.substep_dt <= 0.9 * arm.spec.stability_limit(20) + 1e-15
+    # couple points equidistant, the last one at the tip
+    np.testing.assert_allclose(arm.couple_arclengths, L * np.arange(1, n_points + 1) / n_points)
+    assert arm.couple_elements[-1] == arm.n_elem - 1
+    np.testing.assert_allclose(arm.tip(), [0.0, 0.0, L], atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_rest_state_stays_at_rest(name):
+    arm = make_robot(name)
+    for _ in range(10):
+        assert arm.step(np.zeros(arm.n_u)) == 0
+    np.testing.assert_allclose(arm.tip(), [0.0, 0.0, arm.length_scale], atol=1e-12)
+    assert arm.time == pytest.approx(0.2)
+
+
+def test_couple_magnitudes_clipped_per_point_and_counted():
+    arm = ShortArm()
+    u = np.array([30.0, 40.0, 3.0, -4.0, 0.0, -20.0])    # |.| = 50, 5, 20
+    clipped, n = arm.check_input(u)
+    np.testing.assert_allclose(clipped, [9.0, 12.0, 3.0, -4.0, 0.0, -15.0])
+    assert n == 3                                      # 2 components of point 1, 1 of point 3
+    assert arm.step(u) == 3
+    # a couple inside the box but outside the disk is clipped too; inside the disk is not
+    assert arm.check_input(np.array([14.0, 14.0, 0, 0, 0, 0]))[1] == 2
+    assert arm.check_input(np.array([10.0, 10.0, -15.0, 0, 0, 15.0]))[1] == 0
+    # a study bound overrides the paper's
+    assert ShortArm(torque_limit=30.0).check_input(u)[0][-1] == -20.0
+    # clipping means the same motion as the clipped input
+    a, b = ShortArm(), ShortArm()
+    a.step(u)
+    b.step(clipped)
+    np.testing.assert_array_equal(a.state, b.state)
+
+
+@pytest.mark.parametrize("bad", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(5)])
+def test_bad_inputs_raise(bad):
+    arm = ShortArm()
+    before = arm.state
+    with pytest.raises(ValueError):
+        arm.step(bad)
+    np.testing.assert_array_equal(arm.state, before)
+
+
+def test_state_restores_the_rod_exactly():
+    arm = LongArm()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        arm.step(_random_couples(arm, rng))
+    saved = arm.state
+    us = [_random_couples(arm, rng, 1.3) for _ in range(8)]
+    first = []
+    for u in us:
+        arm.step(u)
+        first.append(arm.state)
+    arm.state = saved
+    for u, s in zip(us, first):
+        arm.step(u)
+        np.testing.assert_array_equal(arm.state, s)
+    # the copy is a copy
+    s = arm.state
+    s[:] = 0.0
+    assert np.any(arm.state != 0.0)
+    with pytest.raises(ValueError):
+        arm.state = saved[:-1]
+    with pytest.raises(ValueError):
+        arm.state = np.full_like(saved, np.nan)
+
+
+@pytest.mark.parametrize("cls", [ShortArm, LongArm])
+def test_fast_path_matches_the_public_stepper(cls):
+    """The jitted substep loop against PyElastica's PositionVerlet.step, 2 s of random,
+    partly clipped couples: equal to 1e-10 (they differ only in the last bits of
+    numpy's SIMD pow inside AnalyticalLinearDamper)."""
+    fast, public = cls(fast=True), cls(fast=False)
+    rng = np.random.default_rng(7)
+    worst_tip, moved = 0.0, 0.0
+    rest = np.array([0.0, 0.0, fast.length_scale])
+    for k in range(100):
+        u = _random_couples(fast, rng, 1.3) if k % 10 else np.tile([0.0, fast.torque_limit], fast.n_points)
+        assert fast.step(u) == public.step(u)
+        worst_tip = max(worst_tip, float(np.max(np.abs(fast.tip() - public.tip()))))
+        moved = max(moved, float(np.linalg.norm(public.tip() - rest)))
+    assert worst_tip < 1e-10
+    a, b = fast.state, public.state
+    assert np.max(np.abs(a - b)) < 1e-10 * max(1.0, np.max(np.abs(b)))
+    assert moved > 0.02
+
+
+def test_blow_up_raises_instead_of_returning_nan():
+    arm = ShortArm(substep_dt=4 * ShortArm.spec.stability_limit(20))
+    u = np.tile([0.0, 15.0], 3)
+    with pytest.raises(SimulationDiverged):
+        for _ in range(200):
+            arm.step(u)
+            assert np.all(np.isfinite(arm.tip()))
+    # the same input at the default step is fine, and reset recovers the blown-up arm
+    ok = ShortArm()
+    for _ in range(50):
+        ok.step(u)
+    assert np.all(np.isfinite(ok.tip()))
+    arm.reset()
+    np.testing.assert_allclose(arm.tip(), [0.0, 0.0, 1.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_skeleton_is_the_centerline_with_radius_rings(name):
+    arm = make_robot(name)
+    arm.step(_random_couples(arm, np.random.default_rng(0)))
+    lines = arm.skeleton()
+    assert len(lines) == 1 + arm.n_points
+    assert lines[0].shape == (arm.n_elem + 1, 3)
+    np.testing.assert_array_equal(lines[0][-1], arm.tip())
+    for ring, e in zip(lines[1:], arm.couple_elements):
+        centre = lines[0][e + 1]
+        np.testing.assert_allclose(np.linalg.norm(ring - centre, axis=1), arm.radius, rtol=1e-12)
+    t0 = time.perf_counter()
+    for _ in range(100):
+        arm.skeleton()
+    assert (time.perf_counter() - t0) / 100 < 0.01  # far below a 10 fps frame budget
+
+
+# ---------------------------------------------------------------------------- statics
+@pytest.mark.parametrize("name", ARMS)
+def test_static_solve_balances_pyelastica_loads_and_leaves_state_alone(name):
+    arm = make_robot(name)
+    rng = np.random.default_rng(11)
+    arm.step(_random_couples(arm, rng))
+    before, t = arm.state, arm.time
+    for _ in range(5):
+        u = _random_couples(arm, rng)
+        x = arm.equilibrium(u)
+        assert arm.static_residual(u, x) < 1e-7
+        # the rest state is not an equilibrium of these couples
+        assert arm.static_residual(u, arm._rest) > 1e-3
+    np.testing.assert_array_equal(arm.state, before)
+    assert arm.time == t
+
+
+@pytest.mark.parametrize("cls", [ShortArm, LongArm])
+def test_small_tip_couple_matches_beam_theory(cls):
+    """End moment M on a cantilever: Euler-Bernoulli tip deflection M L^2 / (2 E I).
+
+    The discrete rod bends at its n - 1 Voronoi nodes only (PyElastica's clamp holds the
+    whole first element), which gives exactly (1 - 1/n) of that for small M: checked
+    to 0.1%, and the error shrinks with n_elem.
+    """
+    L, EI = cls.spec.length, cls.spec.youngs_modulus * cls.spec.second_moment
+    errors = []
+    for n_elem in (20, 50):
+        arm = cls(n_elem=n_elem)
+        M = 0.02 * arm.torque_limit
+        u = np.zeros(arm.n_u)
+        u[-1] = M                               # binormal (d2 = +y) couple at the tip
+        tip = arm.static_tip(u)
+        eb = M * L ** 2 / (2 * EI)
+        assert tip[0] == pytest.approx(eb * (1 - 1 / n_elem), rel=1e-3)
+        assert abs(tip[1]) < 1e-9
+        errors.append(abs(tip[0] / eb - 1))
+    assert errors[1] < errors[0] < 0.06
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_statics_are_axisymmetric(name):
+    """Rotating every couple by alpha in its (normal, binormal) plane rotates the static
+    tip by alpha about the arm's axis."""
+    arm = make_robot(name)
+    rng = np.random.default_rng(5)
+    u = _random_couples(arm, rng)
+    tip = arm.static_tip(u)
+    for alpha in (0.7, 2.5):
+        c, s = math.cos(alpha), math.sin(alpha)
+        pairs = u.reshape(-1, 2) @ np.array([[c, s], [-s, c]])
+        rot = arm.static_tip(pairs.ravel())
+        assert rot[2] == pytest.approx(tip[2], abs=1e-9)
+        assert np.hypot(rot[0], rot[1]) == pytest.approx(np.hypot(tip[0], tip[1]), abs=1e-9)
+        dphi = math.atan2(rot[1], rot[0]) - math.atan2(tip[1], tip[0])
+        assert math.cos(dphi) == pytest.approx(c, abs=1e-7)
+        assert abs(math.sin(dphi)) == pytest.approx(abs(s), abs=1e-7)
+
+
+def test_static_state_unique_and_stable_short_arm():
+    """Settling from rest and from another arm's equilibrium reaches the static solve;
+    a kicked equilibrium returns to it."""
+    arm = ShortArm()
+    rng = np.random.default_rng(2)
+    u = _random_couples(arm, rng)
+    target = arm.static_tip(u)
+    arm.settle(u, tol=1e-7)
+    from_rest = arm.tip()
+    arm.state = arm.equilibrium(-u[::-1])
+    arm.settle(u, tol=1e-7)
+    from_other = arm.tip()
+    np.testing.assert_allclose(from_rest, target, atol=1e-6)
+    np.testing.assert_allclose(from_other, target, atol=1e-6)
+    assert np.linalg.norm(target - np.array([0, 0, 1.0])) > 0.05
+    # kick: random node velocities of 0.5 m/s
+    arm.state = arm.equilibrium(u)
+    s = arm.state
+    n = arm.n_elem
+    off = 3 * (n + 1) + 9 * n
+    s[off:off + 3 * (n + 1)] = rng.normal(scale=0.5, size=3 * (n + 1))
+    s[off:off + 3] = 0.0                          # the clamped node stays put
+    arm.state = s
+    arm.step(u)
+    assert np.linalg.norm(arm.tip() - target) > 1e-4
+    arm.settle(u, tol=1e-7)
+    np.testing.assert_allclose(arm.tip(), target, atol=1e-6)
+
+
+# --------------------------------------------------------------------------- dynamics
+def _free_vibration(cls, n_elem, periods=4.2):
+    """Tip series [m] of the undamped arm released from a small static bend (equal
+    binormal couples at every point: the tip-force-like shape, close to mode 1)."""
+    damped = cls(n_elem=n_elem)
+    u = np.zeros(damped.n_u)
+    u[1::2] = 0.05 * damped.torque_limit / damped.n_points
+    arm = cls(n_elem=n_elem, damping=False)
+    arm.state = damped.equilibrium(u)
+    n = int(periods / arm.spec.euler_bernoulli_frequency() / arm.dt)
+    tips = np.empty((n + 1, 3))
+    tips[0] = arm.tip()
+    for k in range(n):
+        arm.step(np.zeros(arm.n_u))
+        tips[k + 1] = arm.tip()
+    return tips, arm.dt
+
+
+@pytest.mark.parametrize("cls, n_elem", [(ShortArm, 20), (LongArm, 30)])
+def test_undamped_first_bending_frequency_within_5_percent_of_euler_bernoulli(cls, n_elem):
+    """The long arm at n_elem 30: at the default 20 the clamped first element makes the
+    discrete rod stiff by +4.9% (zero crossings over 6 periods; +5.1% by a sine fit),
+    too close to 5% to test; the short arm is +4.5% at 20. benchmarks/arm_validation.py
+    prints both resolutions."""
+    tips, dt = _free_vibration(cls, n_elem)
+    f_eb = cls.spec.euler_bernoulli_frequency()
+    f = _tip_frequency(tips, dt)
+    assert abs(f / f_eb - 1.0) < 0.05
+    # undamped: the amplitude does not decay
+    assert np.max(np.abs(tips[-int(1 / f_eb / dt):, 0])) > 0.95 * abs(tips[0, 0])
+
+
+def _settling_time(arm, u, t_end):
+    """1% settling time [s] of the tip after releasing the equilibrium of ``u``."""
+    arm.state = arm.equilibrium(u)
+    rest = np.array([0.0, 0.0, arm.length_scale])
+    d0 = np.linalg.norm(arm.tip() - rest)
+    last_out = 0.0
+    while arm.time < t_end:
+        arm.step(np.zeros(arm.n_u))
+        if np.linalg.norm(arm.tip() - rest) > 0.01 * d0:
+            last_out = arm.time
+    return last_out
+
+
+def test_short_arm_settles_within_1_percent_in_about_1_5_s():
+    arm = ShortArm()
+    u = np.tile([0.0, 15.0], 3)
+    t = _settling_time(arm, u, 4.0)
+    assert 0.75 < t < 2.5
+
+
+def test_long_arm_settles_within_1_percent_in_about_8_s():
+    arm = LongArm()
+    t = _settling_time(arm, np.tile([0.0, 3.0], 4), 20.0)
+    assert 4.0 < t < 12.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cls", [ShortArm, LongArm])
+def test_first_bending_frequency_converges_with_n_elem(cls):
+    """n_elem 50 is closer to Euler-Bernoulli than n_elem 20."""
+    errs = []
+    for n_elem in (20, 50):
+        tips, dt = _free_vibration(cls, n_elem)
+        errs.append(abs(_tip_frequency(tips, dt) / cls.spec.euler_bernoulli_frequency() - 1.0))
+    assert errs[1] < errs[0] and errs[1] < 0.025
+
+
+def test_static_state_unique_long_arm():
+    arm = LongArm()
+    rng = np.random.default_rng(4)
+    u = _random_couples(arm, rng)
+    target = arm.static_tip(u)
+    arm.state = arm.equilibrium(-u)
+    arm.settle(u, tol=1e-7)
+    np.testing.assert_allclose(arm.tip(), target, atol=1e-5)
+
+
+def test_copies_are_independent_and_exact():
+    import copy
+    import pickle
+
+    arm = LongArm()
+    arm.step(np.tile([1.0, 2.0], 4))
+    for other in (copy.deepcopy(arm), pickle.loads(pickle.dumps(arm))):
+        np.testing.assert_array_equal(other.state, arm.state)
+        assert other.time == arm.time
+        u = np.tile([-2.0, 1.0], 4)
+        before = arm.state
+        other.step(u)
+        np.testing.assert_array_equal(arm.state, before)   # the original is untouched
+        arm_copy = copy.deepcopy(arm)
+        arm_copy.step(u)
+        np.testing.assert_array_equal(other.state, arm_copy.state)
+
+
+@pytest.mark.parametrize("cls", [ShortArm, LongArm])
+def test_default_substep_survives_bang_bang_couples_at_the_bound(cls):
+    """3 s of couples on the bound with a new random direction every control step (the
+    case that set the measured stability limit), then 1 s of all couples aligned."""
+    arm = cls()
+    rng = np.random.default_rng(8)
+    L = arm.length_scale
+    for k in range(200):
+        if k < 150:
+            a = rng.uniform(0, 2 * np.pi, arm.n_points)
+            u = arm.torque_limit * np.stack([np.cos(a), np.sin(a)], axis=1).ravel()
+        else:
+            u = np.tile([0.0, arm.torque_limit], arm.n_points)
+        arm.step(u)
+        assert np.linalg.norm(arm.tip()) < 1.001 * L
+    assert np.linalg.norm(arm.tip() - arm.static_tip(u)) < 0.2 * L
