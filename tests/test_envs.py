@@ -162,3 +162,13 @@ def test_feedback_noise_is_bounded_and_only_observed():
     errs = np.array(errs)
     assert errs.max() <= 0.02 + 1e-6 and errs.mean() > 0.005
     assert env.unwrapped.tube_radius == pytest.approx(env.unwrapped.task.tube_radius + 0.02)
+
+
+def test_info_observable_is_the_measurement_with_the_noisy_tip():
+    env = gym.make("assm_gym/DoublePendulum-Track-v0", feedback_noise=0.01)
+    env.reset(seed=0)
+    obs, *_, info = env.step(np.array([1.0, 0.5]))
+    y = info["observable"]
+    assert y.shape == (4,)                                  # full phase space, as the paper
+    np.testing.assert_allclose(y[:2], obs[:2], atol=1e-6)    # the noisy observed angles
+    np.testing.assert_allclose(y[2:], env.unwrapped.robot.state[2:])

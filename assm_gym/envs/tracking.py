@@ -9,7 +9,6 @@ from scipy.spatial import cKDTree
 
 from ..robots import Robot, SimulationDiverged, make_robot
 from ..tasks import Task, make_task
-from .render import Renderer
 
 _OPTIONS = ("task",)
 
@@ -143,6 +142,7 @@ class TrackingEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
+            from .render import Renderer  # matplotlib loads only when frames are asked for
             self._renderer = Renderer(self.robot.n_w, self.robot.units)
         return self._renderer.draw(self.task, np.asarray(self._tips), self.robot.skeleton(),
                                    self.time, self.tube_radius)
@@ -169,6 +169,16 @@ class TrackingEnv(gym.Env):
         t = self.time + self.dt * np.array((0,) + self.preview)
         return np.concatenate([tip + self._noise(), self.task(t).ravel()]).astype(np.float32)
 
+    def _observable(self) -> np.ndarray:
+        """The robot's measurement, its tip part replaced by the observed (noisy) tip.
+
+        For the trunk and the arms it is the observed tip; for the double pendulum the
+        full phase space, as the paper observes it.
+        """
+        y = self.robot.observable().astype(float)
+        y[: self.robot.n_w] = self._obs[: self.robot.n_w]
+        return y
+
     def _info(self, tip: np.ndarray, n_clipped: int, diverged: bool) -> dict:
         target = self.task(self.time)
         track_distance = float(self._track.query(tip)[0])
@@ -178,6 +188,7 @@ class TrackingEnv(gym.Env):
             "target": target,                        # Gamma(t), workspace units
             "tip": tip.copy(),                       # true tip, workspace units
             "observed_tip": self._obs[: self.robot.n_w].astype(float),
+            "observable": self._observable(),         # the robot's measurement (noisy tip)
             "track_distance": track_distance,        # to the nearest track point
             "in_tube": track_distance <= self.tube_radius,
             "obstacle_distance": dist,               # signed, negative inside

@@ -96,7 +96,7 @@ class Robot(ABC):
 
     # -- derived conveniences ---------------------------------------------------
     def observable(self) -> np.ndarray:
-        """What an experimenter measures: the tip by default.
+        """What an experimenter measures: the tip by default; it starts with the tip.
 
         The double pendulum overrides it with its full phase space, as in the paper.
         """

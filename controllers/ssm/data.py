@@ -124,7 +124,7 @@ class ProbeData:
                 "n_test": int(self.decays[0].n_test),
                 "deltas": [float(c.delta) for c in self.controlled],
                 "large_delta": None if self.large is None else float(self.large.delta),
-                "extra": to_jsonable(self.extra)}
+                "info": to_jsonable(self.extra)}
         arrays = {"tip_index": np.asarray(self.tip_index), "u_low": self.u_low,
                   "u_high": self.u_high, "u_s": self.u_s,
                   "obs_s": np.stack([d.obs_s for d in self.decays]), "z_s": self.z_s,
@@ -158,7 +158,7 @@ class ProbeData:
             return cls(meta["robot"], meta["robot_kwargs"], dt, int(meta["n_u"]),
                        int(meta["n_w"]), int(meta["n_obs"]), a["tip_index"], a["u_low"],
                        a["u_high"], meta["params"], int(meta["seed"]), decays, controlled,
-                       large, o, meta["hash"], meta.get("extra", {}))
+                       large, o, meta["hash"], meta.get("info", {}))
         except KeyError as e:
             raise SSMFileError(f"{path}: data set lacks the field {e}") from None
 

@@ -131,30 +131,35 @@ def monomials_jacobian(r, exponents: np.ndarray) -> np.ndarray:
 
 
 # -- delay embedding --------------------------------------------------------------------
-def delay_embed(z, n_copies: int) -> np.ndarray:
-    """Delay vectors y_k = [z_{k-p+1}; ...; z_{k-1}; z_k] (oldest first, current last).
+def delay_embed(z, n_copies: int, stride: int = 1) -> np.ndarray:
+    """Delay vectors y_k = [z_{k-(p-1)s}; ...; z_{k-s}; z_k] (oldest first, current last).
 
-    ``z`` is (T, n) sampled at the step; the result is (T - p + 1, p n): row j is the
-    delay vector of sample k = j + p - 1. ``n_copies`` = p = 1 returns z itself.
+    ``z`` is (T, n) sampled at the step, s = ``stride`` samples between copies (tau = s
+    dt); the result is (T - (p-1)s, p n): row j is the delay vector of sample
+    k = j + (p-1)s. ``n_copies`` = p = 1 returns z itself.
     """
     z = np.asarray(z, dtype=float)
-    p = int(n_copies)
-    if p < 1:
-        raise ValueError("n_copies must be >= 1")
+    p, s = int(n_copies), int(stride)
+    if p < 1 or s < 1:
+        raise ValueError("n_copies and stride must be >= 1")
     T = z.shape[0]
-    if T < p:
-        raise ValueError(f"need at least {p} samples to embed, got {T}")
-    return np.concatenate([z[i:T - p + 1 + i] for i in range(p)], axis=1)
+    span = (p - 1) * s
+    if T <= span:
+        raise ValueError(f"need more than {span} samples to embed, got {T}")
+    return np.concatenate([z[i * s:T - span + i * s] for i in range(p)], axis=1)
 
 
-def delay_unembed(y, n_copies: int) -> np.ndarray:
-    """Inverse of :func:`delay_embed`: the signal (T + p - 1, n) from its delay vectors."""
+def delay_unembed(y, n_copies: int, stride: int = 1) -> np.ndarray:
+    """Inverse of :func:`delay_embed`: the signal (T + (p-1)s, n) from its delay vectors."""
     y = np.asarray(y, dtype=float)
-    p = int(n_copies)
+    p, s = int(n_copies), int(stride)
     n = y.shape[1] // p
     if n * p != y.shape[1]:
         raise ValueError(f"delay vectors of width {y.shape[1]} are not {p} copies")
-    return np.concatenate([y[:, :n], y[-1, n:].reshape(p - 1, n)], axis=0)
+    if len(y) < s and p > 1:
+        raise ValueError("need at least `stride` delay vectors to invert the embedding")
+    head = np.concatenate([y[:s, i * n:(i + 1) * n] for i in range(p - 1)], axis=0) if p > 1 else np.zeros((0, n))
+    return np.concatenate([head, y[:, (p - 1) * n:]], axis=0)
 
 
 def static_delay_vector(z_s, n_copies: int) -> np.ndarray:

@@ -1,7 +1,8 @@
 """One file format for data sets and models: an npz with a JSON header and a content hash.
 
 Every file holds ``__meta__`` (JSON: ``kind``, ``format_version``, settings ...) and
-``__hash__`` (sha256 over the header and every array), is written atomically (a
+``__hash__`` (sha256 over the header but its ``info`` entry, and every array: the same
+data and parameters give the same hash), is written atomically (a
 temporary file in the same folder, then ``os.replace``) and is checked on load: a
 missing, truncated or altered file, a file of another kind or an unknown format
 version raises :class:`SSMFileError` with a message saying which.
@@ -23,9 +24,10 @@ class SSMFileError(ValueError):
 
 
 def content_hash(meta: dict, arrays: dict) -> str:
-    """sha256 of the JSON header (sorted keys) and every array (name, dtype, shape, bytes)."""
+    """sha256 of the JSON header (sorted keys, without its ``info`` entry: wall times and
+    the like) and every array (name, dtype, shape, bytes)."""
     h = hashlib.sha256()
-    h.update(json.dumps(meta, sort_keys=True).encode())
+    h.update(json.dumps({k: v for k, v in meta.items() if k != "info"}, sort_keys=True).encode())
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
         h.update(name.encode())
@@ -52,6 +54,9 @@ def atomic_write_npz(path, meta: dict, arrays: dict, compress: bool = True) -> s
             (np.savez_compressed if compress else np.savez)(f, **payload)
             f.flush()
             os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

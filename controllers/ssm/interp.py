@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .features import monomial_exponents, monomials
+from .features import monomial_exponents
 
 
 class MIDW:
@@ -62,14 +62,10 @@ class QPR:
     def __init__(self, degree: int = 2) -> None:
         self.degree = int(degree)
 
-    def _basis(self, q: np.ndarray) -> np.ndarray:
-        return monomials(q, self.exps_)
-
     def fit(self, Q, Z) -> "QPR":
         Q = np.asarray(Q, dtype=float)
         Z = np.asarray(Z, dtype=float).reshape(Q.shape[0], -1)
         self.exps_ = monomial_exponents(Q.shape[1], self.degree, min_degree=0)
-        # the basis includes the constant: monomials() evaluates degree 0 as 1
         self.center_ = Q.mean(axis=0)
         self.scale_ = np.maximum(Q.std(axis=0), 1e-12)
         A = self._design(Q)
@@ -92,14 +88,39 @@ class QPR:
         return out[0] if q.ndim == 1 else out
 
 
+class RBF:
+    """Thin-plate-spline radial basis interpolation (scipy's RBFInterpolator), exact at the
+    nodes and exact for affine fields: a smooth stand-in for the spline the seed used on
+    the pendulum's regular grid (it also takes scattered points)."""
+
+    def __init__(self, smoothing: float = 0.0) -> None:
+        self.smoothing = float(smoothing)
+
+    def fit(self, Q, Z) -> "RBF":
+        from scipy.interpolate import RBFInterpolator
+        Q = np.asarray(Q, dtype=float)
+        self.center_, self.scale_ = Q.mean(axis=0), np.maximum(Q.std(axis=0), 1e-12)
+        Z = np.asarray(Z, dtype=float).reshape(Q.shape[0], -1)
+        self._f = RBFInterpolator((Q - self.center_) / self.scale_, Z,
+                                  kernel="thin_plate_spline", smoothing=self.smoothing)
+        return self
+
+    def __call__(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        out = self._f((np.atleast_2d(q) - self.center_) / self.scale_)
+        return out[0] if q.ndim == 1 else out
+
+
 def make_interpolant(name: str, **kw):
-    """"midw" -> :class:`MIDW`, "qpr" -> :class:`QPR`."""
+    """"midw" -> :class:`MIDW`, "qpr" -> :class:`QPR`, "rbf" -> :class:`RBF`."""
     name = name.lower()
     if name == "midw":
         return MIDW(**kw)
     if name == "qpr":
         return QPR(**kw)
-    raise ValueError(f"unknown interpolation {name!r} (midw or qpr)")
+    if name == "rbf":
+        return RBF()
+    raise ValueError(f"unknown interpolation {name!r} (midw, qpr or rbf)")
 
 
 def procrustes(V: np.ndarray, V_ref: np.ndarray) -> np.ndarray:
@@ -108,4 +129,4 @@ def procrustes(V: np.ndarray, V_ref: np.ndarray) -> np.ndarray:
     return U @ Wt
 
 
-__all__ = ["MIDW", "QPR", "make_interpolant", "procrustes"]
+__all__ = ["MIDW", "QPR", "RBF", "make_interpolant", "procrustes"]

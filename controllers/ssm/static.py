@@ -65,6 +65,7 @@ class StaticSSM:
         n_w: polynomial degree of the parametrisation W (1..n_w).
         n_r: polynomial degree of the reduced dynamics R (1..n_r).
         n_copies: p, copies of the observable in the delay vector (1 = no delays).
+        stride: samples between delay copies (tau = stride * dt).
         t_trunc: seconds dropped at the start of each decay (transient).
         t_max: seconds kept at most after the release (None: all).
         fd_order: accuracy order of the central difference for dr/dt.
@@ -79,10 +80,10 @@ class StaticSSM:
 
     def __init__(self, dim: int, n_w: int, n_r: int, n_copies: int = 1, t_trunc: float = 0.0,
                  t_max: float | None = None, fd_order: int = 8, ridge: float = 0.0,
-                 V: np.ndarray | None = None, dt: float | None = None) -> None:
+                 V: np.ndarray | None = None, dt: float | None = None, stride: int = 1) -> None:
         self.dim, self.n_w, self.n_r, self.n_copies = int(dim), int(n_w), int(n_r), int(n_copies)
         self.t_trunc, self.t_max, self.fd_order = float(t_trunc), t_max, int(fd_order)
-        self.ridge, self.V, self.dt = float(ridge), V, dt
+        self.ridge, self.V, self.dt, self.stride = float(ridge), V, dt, int(stride)
 
     # -- data handling ----------------------------------------------------------------
     def _unpack(self, decays, which: str):
@@ -96,7 +97,7 @@ class StaticSSM:
 
     def embed(self, traj: np.ndarray) -> np.ndarray:
         """The truncated, centred delay vectors of one decay (observable (T, n_obs))."""
-        y = delay_embed(traj, self.n_copies) - self.y_s_
+        y = delay_embed(traj, self.n_copies, self.stride) - self.y_s_
         k0 = int(round(self.t_trunc / self.dt_))
         k1 = None if self.t_max is None else int(round(self.t_max / self.dt_)) + 1
         return y[k0:k1]
@@ -153,7 +154,7 @@ class StaticSSM:
         y_s = self.y_s_ if y_s is None else y_s
         u_s = (np.asarray(run.u_s, float) if u_s is None else u_s)
         B = calibrate_B(run.obs, run.u, run.dt, V, R, self.exps_r_, y_s, u_s, self.n_copies,
-                        self.fd_order)
+                        self.fd_order, self.stride)
         if V is self.V_ and R is self.R_:
             self.B_ = B
         return B
@@ -176,7 +177,9 @@ class StaticSSM:
             P = self.predict(np.stack([Ys[i][0] for i in idx]), n - 1)
             for i, pi in zip(idx, P):
                 preds[i] = pi
-        return nmte(preds, Ys)
+        with np.errstate(all="ignore"):
+            e = nmte(preds, Ys)
+        return e if np.isfinite(e) else float("inf")
 
     def linear_spectrum(self) -> np.ndarray:
         """Eigenvalues of the linear part of R [1/s]."""
@@ -191,19 +194,19 @@ class StaticSSM:
         return float(100 * np.mean(np.linalg.norm(Yh - Y, axis=1)) / np.max(np.linalg.norm(Y, axis=1)))
 
 
-def calibrate_B(obs, u, dt, V, R, exps_r, y_s, u_s, n_copies, fd_order=8) -> np.ndarray:
+def calibrate_B(obs, u, dt, V, R, exps_r, y_s, u_s, n_copies, fd_order=8, stride=1) -> np.ndarray:
     """Least-squares B: V^T dY/dt - R phi(V^T (Y - y_s)) = B (U - u_s) (eq. control_calib).
 
     ``obs`` (T+1, n_obs) sampled at the steps, ``u`` (T, n_u) held over each step.
     """
-    Y = delay_embed(obs, n_copies) - y_s          # sample k = j + p - 1
-    p = n_copies
+    Y = delay_embed(obs, n_copies, stride) - y_s   # sample k = j + (p - 1) stride
+    span = (n_copies - 1) * stride
     u = np.asarray(u, float)
     # input "at" sample k: mean of the steps k-1 and k (the one ending and the one starting)
     u_at = np.empty((obs.shape[0], u.shape[1]))
     u_at[1:-1] = 0.5 * (u[:-1] + u[1:])
     u_at[0], u_at[-1] = u[0], u[-1]
-    u_at = u_at[p - 1:]
+    u_at = u_at[span:]
     r = Y @ V
     m = fd_order // 2
     dr = finite_difference(r, dt, fd_order)

@@ -1,0 +1,130 @@
+"""Learn aSSM models (and the zeroth/first-order approximations) from a probing data file.
+
+Command line (``assm-learn``)::
+
+    python -m controllers.ssm.learn data/double_pendulum_s0.npz -o models/
+
+fits the static SSMs once, calibrates B per static point, and writes one model file per
+(variant, interpolation): ``<name>_adiabatic_qpr.npz``, ``<name>_first_midw.npz``,
+``<name>_zeroth.npz`` ... Settings default to the robot's :data:`LEARN_PRESETS`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .data import load_dataset
+from .fileio import SSMFileError
+from .models import fit_static, make_model
+
+# Per-robot learning defaults (methods.md): d, n_w, n_r, delay copies p, truncation, grid.
+LEARN_PRESETS: dict[str, dict] = {
+    "double_pendulum": dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=2.0, grid="tip"),
+    # trunk: MIDW over the static tip (3-D), QPR over the first two reduced coordinates.
+    # The paper's n_w = 4 overfits our small data set (3 training decays of 2 s per static
+    # point, against the paper's 15 of 3 s) and a quadratic R diverges at 5 of 16 points:
+    # n_w = 2, n_r = 1 here (at rest alone n_w = 4, n_r = 2 gives 3.3%).
+    "trunk": dict(dim=5, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
+    "trunk4d": dict(dim=4, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
+    # arms: the paper's 6D does not exist in this simulator (its axial mode is fast, so
+    # d = 6 picks up spurious unstable directions); the slow SSM is the 4D bending pair
+    "short_arm": dict(dim=4, n_w=2, n_r=2, n_copies=5, t_trunc=0.2, grid="tip"),
+    # the long arm is slow (0.22 Hz): delays tau = 5 dt = 0.1 s so the delay vector spans 0.4 s
+    "long_arm": dict(dim=4, n_w=2, n_r=2, n_copies=5, stride=5, t_trunc=0.5, grid="tip"),
+}
+GENERIC = dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=0.5, grid="tip")
+STATIC_KEYS = ("dim", "n_w", "n_r", "n_copies", "t_trunc", "t_max", "fd_order", "ridge",
+               "alignment", "stride")
+
+
+def learn(data, variants=("adiabatic", "first", "zeroth"), interpolations=("qpr", "midw"),
+          preset: str | None = None, **settings) -> dict:
+    """Fit every requested (variant, interpolation) model from a ProbeData.
+
+    Returns {"adiabatic_qpr": model, ..., "zeroth": model} and a "_fits" entry with the
+    shared static fits. ``settings`` override the preset (see :class:`SSMModel`).
+    """
+    s = dict(LEARN_PRESETS.get(preset or data.robot, GENERIC))
+    s.update({k: v for k, v in settings.items() if v is not None})
+    fits = fit_static(data, **{k: s[k] for k in STATIC_KEYS if k in s})
+    out = {"_fits": fits}
+    for v in variants:
+        for it in (interpolations if v != "zeroth" else ("qpr",)):
+            name = v if v == "zeroth" else f"{v}_{it}"
+            grid = s.get("grid", "tip")
+            if it == "qpr" and s.get("qpr_grid"):
+                grid = s["qpr_grid"]
+            kw = {k: s[k] for k in s if k not in ("qpr_grid",)}
+            kw.update(interpolation=it, grid=grid)
+            out[name] = make_model(v, **kw).fit(data, fits)
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="assm-learn", description="Learn aSSM-reduced models "
+                                 "(aSSM, first- and zeroth-order) from a probing data file.")
+    ap.add_argument("data", help="data-set file written by assm-probe")
+    ap.add_argument("-o", "--out", default="models", help="output folder (default models/)")
+    ap.add_argument("--name", help="file name prefix (default: the robot name)")
+    ap.add_argument("--preset", help="learning preset (default: the data set's robot; "
+                    f"known: {', '.join(LEARN_PRESETS)})")
+    ap.add_argument("--dim", type=int, help="SSM dimension d")
+    ap.add_argument("--n-w", type=int, help="degree of the parametrisation W")
+    ap.add_argument("--n-r", type=int, help="degree of the reduced dynamics R")
+    ap.add_argument("--copies", type=int, dest="n_copies", help="delay copies p of the observable")
+    ap.add_argument("--stride", type=int, help="samples between delay copies (tau = stride dt)")
+    ap.add_argument("--t-trunc", type=float, help="seconds dropped at the start of each decay")
+    ap.add_argument("--t-max", type=float, help="seconds kept at most of each decay")
+    ap.add_argument("--fd-order", type=int, help="finite-difference accuracy order")
+    ap.add_argument("--ridge", type=float, help="ridge on scaled features")
+    ap.add_argument("--alignment", choices=["global", "procrustes"], help="tangent-basis "
+                    "alignment: one chart V_0 (global, default) or Procrustes onto V_0")
+    ap.add_argument("--grid", choices=["tip", "reduced"], help="grid coordinates q")
+    ap.add_argument("--qpr-grid", choices=["tip", "reduced"], help="grid for QPR models only")
+    ap.add_argument("--variants", default="adiabatic,first,zeroth",
+                    help="comma list of adiabatic, first, zeroth")
+    ap.add_argument("--interp", default="qpr,midw", help="comma list of qpr, midw, rbf")
+    return ap
+
+
+def main(argv=None) -> int:
+    """Entry point of ``assm-learn``."""
+    a = build_parser().parse_args(argv)
+    try:
+        data = load_dataset(a.data)
+    except SSMFileError as e:
+        print(f"assm-learn: {e}", file=sys.stderr)
+        return 2
+    settings = {k: getattr(a, k) for k in ("dim", "n_w", "n_r", "n_copies", "stride", "t_trunc",
+                                           "t_max", "fd_order", "ridge", "alignment", "grid",
+                                           "qpr_grid")}
+    t0 = time.perf_counter()
+    models = learn(data, [v.strip() for v in a.variants.split(",") if v.strip()],
+                   [i.strip() for i in a.interp.split(",") if i.strip()], a.preset, **settings)
+    fit_s = time.perf_counter() - t0
+    fits = models.pop("_fits")
+    out = Path(a.out)
+    name = a.name or data.robot
+    print(data.summary())
+    print(f"settings {json.dumps(fits.settings)}")
+    nm = fits.test_nmte
+    print(f"static SSMs: {len(nm)}, test NMTE mean {np.nanmean(nm):.3f}% "
+          f"(median {np.nanmedian(nm):.3f}%, max {np.nanmax(nm):.3f}%)")
+    lam = fits.ssms[fits.origin].linear_spectrum()
+    print("origin linear spectrum: " + ", ".join(f"{z.real:.4f}{z.imag:+.4f}i" for z in lam))
+    print(f"fit time (all variants) {fit_s:.2f} s, static fits {fits.fit_s:.2f} s")
+    for key, m in models.items():
+        path = out / f"{name}_{key}.npz"
+        m.save(path, extra={"static_nmte_mean": float(np.nanmean(nm)),
+                            "data_file": Path(a.data).name})
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,363 @@
+"""Probing a robot for SSM learning, as an experimenter would (methods.md, "Data").
+
+For N_u static inputs u_s (the zero input always included):
+
+- decays: settle at u_s, push off with an extra constant input for ``t_push`` seconds,
+  release to u_s and record the observable for ``t_decay`` seconds;
+- a controlled run u(t) = u_s + u_d(t) from rest, u_d a Latin-hypercube random signal
+  (knots every ``knot_dt`` seconds, each input's knot values stratified over
+  [-delta, delta], joined by a monotone cubic so |u_d| <= delta), for calibrating B;
+- one run about the origin with large deviations (``delta_large``) for the zeroth-order
+  B(0).
+
+Only the robot's ``observable()`` is recorded (the tip, or the pendulum's phase space),
+at the robot's step. Episodes run in parallel through joblib (any joblib backend: loky,
+threading, or "ray"/"dask" when those are installed), each with its own seed derived
+from the master seed, so the result does not depend on the backend or the order.
+
+Command line (``assm-probe``)::
+
+    python -m controllers.ssm.probe double_pendulum -o data/double_pendulum.npz --seed 0
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import sys
+import time
+from contextlib import nullcontext
+from pathlib import Path
+
+import numpy as np
+
+from .data import ControlledRun, DecaySet, ProbeData
+from .fileio import to_jsonable
+from .signals import latin_hypercube, lhs_signal, lorenz_signal  # noqa: F401 (re-exported)
+
+# Per-robot probing defaults (see the module docstring for the meaning of each). The
+# double pendulum follows the paper (6 x 6 grid of static angles in [-pi/9, pi/9]^2,
+# 100 s decays); the soft robots are sized to the 15-minute budget on 2 cores.
+PRESETS: dict[str, dict] = {
+    "double_pendulum": dict(static="pendulum_grid", grid=6, half_width=float(np.pi / 9),
+                            n_decays=3, n_test=1, t_decay=100.0, t_push=1.0, push=0.35,
+                            t_ctrl=20.0, delta=1.0, knot_dt=0.5, t_large=100.0,
+                            delta_large="auto", settle=0.0),
+    # the trunk simulates at about 0.4x real time here: 16 static points, 4 decays of 2 s
+    "trunk": dict(static="levels", n_static=16, levels=[0.0, 150.0, 350.0], n_decays=4,
+                  n_test=1, t_decay=2.0, t_push=0.3, push=0.4, t_ctrl=4.0, delta=50.0,
+                  knot_dt=0.1, t_large=20.0, delta_large=350.0, settle=0.0),
+    "short_arm": dict(static="random", n_static=60, n_decays=8, n_test=2, t_decay=2.5,
+                      t_push=0.5, push=0.3, t_ctrl=10.0, delta=1.5, knot_dt=0.2,
+                      t_large=40.0, delta_large="auto", settle=0.0),
+    "long_arm": dict(static="random", n_static=40, n_decays=8, n_test=2, t_decay=6.0,
+                     t_push=1.0, push=0.3, t_ctrl=15.0, delta=0.3, knot_dt=0.5,
+                     t_large=40.0, delta_large="auto", settle=0.0),
+}
+GENERIC = dict(static="random", n_static=16, n_decays=3, n_test=1, t_decay=5.0, t_push=1.0,
+               push=0.3, t_ctrl=10.0, delta=0.1, knot_dt=0.3, t_large=20.0,
+               delta_large="auto", settle=0.0)
+
+
+def preset(robot_name: str, **overrides) -> dict:
+    """The probing parameters for ``robot_name`` with ``overrides`` applied."""
+    p = dict(PRESETS.get(robot_name, GENERIC))
+    unknown = set(overrides) - set(p) - {"n_static", "levels", "grid", "half_width"}
+    if unknown:
+        raise ValueError(f"unknown probing parameters {sorted(unknown)}")
+    p.update({k: v for k, v in overrides.items() if v is not None})
+    return p
+
+
+# -- static points ---------------------------------------------------------------------------
+def static_inputs(robot, params: dict, rng: np.random.Generator) -> np.ndarray:
+    """The N_u static inputs (N_u, n_u); row 0 is the zero input (the origin)."""
+    kind = params["static"]
+    zero = np.zeros((1, robot.n_u))
+    if kind == "pendulum_grid":
+        g = np.linspace(-params["half_width"], params["half_width"], int(params["grid"]))
+        zs = np.array([(a, b) for a in g for b in g])
+        U = np.stack([robot.static_input(z) for z in zs])
+    elif kind == "levels":
+        levels = np.asarray(params["levels"], dtype=float)
+        n = int(params["n_static"]) - 1
+        seen, rows = {tuple(np.zeros(robot.n_u))}, []
+        while len(rows) < n:
+            u = rng.choice(levels, size=robot.n_u)
+            if tuple(u) not in seen:
+                seen.add(tuple(u))
+                rows.append(u)
+        U = np.array(rows).reshape(-1, robot.n_u)
+    elif kind == "random":
+        n = int(params["n_static"]) - 1
+        U = robot.u_low + (robot.u_high - robot.u_low) * (latin_hypercube(n, robot.n_u, rng) + 1) / 2
+    else:
+        raise ValueError(f"unknown static-point scheme {kind!r}")
+    U = np.stack([robot.check_input(u)[0] for u in U]) if len(U) else U.reshape(0, robot.n_u)
+    U = U[np.any(np.abs(U) > 1e-12, axis=1)]        # the origin appears once, first
+    return np.concatenate([zero, U])
+
+
+# -- episodes (run in worker processes) ----------------------------------------------------------
+_ROBOTS: dict = {}
+
+
+def _get_robot(spec):
+    if not isinstance(spec, tuple):
+        return spec  # a Robot instance (pickled to the worker)
+    key = (spec[0], json.dumps(spec[1], sort_keys=True))
+    if key not in _ROBOTS:
+        from assm_gym.robots import make_robot
+        _ROBOTS[key] = make_robot(spec[0], **spec[1])
+    return _ROBOTS[key]
+
+
+def _settle(robot, u_s, settle_steps: int, x_s=None):
+    robot.reset()
+    robot.state = robot.equilibrium(u_s) if x_s is None else np.asarray(x_s, dtype=float)
+    robot.time = 0.0
+    for _ in range(settle_steps):
+        robot.step(u_s)
+    return robot.observable().copy(), robot.tip().copy()
+
+
+def _episode(spec, job: dict) -> dict:
+    """One probing episode; ``job`` says which (static solve, decay or controlled run) and
+    carries its seed (and the static state, solved once per static point)."""
+    robot = _get_robot(spec)
+    u_s = np.asarray(job["u_s"], dtype=float)
+    if job["kind"] == "static":
+        return {"x": robot.equilibrium(u_s)}
+    rng = np.random.default_rng(job["seed"])
+    dt = robot.dt
+    obs_s, z_s = _settle(robot, u_s, int(round(job["settle"] / dt)), job.get("x_s"))
+    half = 0.5 * (robot.u_high - robot.u_low)
+    if job["kind"] == "decay":
+        push = robot.check_input(u_s + rng.uniform(-1, 1, robot.n_u) * job["push"] * half)[0]
+        for _ in range(int(round(job["t_push"] / dt))):
+            robot.step(push)
+        n = int(round(job["t_decay"] / dt))
+        obs = np.empty((n + 1, obs_s.size))
+        obs[0] = robot.observable()
+        for k in range(n):
+            robot.step(u_s)
+            obs[k + 1] = robot.observable()
+        return {"obs": obs, "obs_s": obs_s, "z_s": z_s}
+    n = int(round(job["t"] / dt))
+    ud = lhs_signal(n, dt, job["delta"], job["knot_dt"], rng, robot.n_u)
+    U = np.stack([robot.check_input(u)[0] for u in u_s + ud])  # what the robot applies
+    obs = np.empty((n + 1, obs_s.size))
+    obs[0] = robot.observable()
+    for k in range(n):
+        robot.step(U[k])
+        obs[k + 1] = robot.observable()
+    return {"obs": obs, "u": U, "obs_s": obs_s, "z_s": z_s}
+
+
+def _tip_index(robot) -> np.ndarray:
+    """Which observable entries are the tip (found at a perturbed state, then restored)."""
+    saved, t = robot.state, robot.time
+    try:
+        rng = np.random.default_rng(12345)
+        u = robot.u_low + (robot.u_high - robot.u_low) * rng.uniform(0.3, 0.7, robot.n_u)
+        robot.reset()
+        for _ in range(3):
+            robot.step(u)
+        obs, tip = robot.observable(), robot.tip()
+    finally:
+        robot.state, robot.time = saved, t
+    idx = []
+    for v in tip:
+        hit = np.flatnonzero(np.isclose(obs, v, rtol=0, atol=1e-12 * max(1.0, abs(v))))
+        if hit.size == 0:
+            raise ValueError(f"{robot.name}: the tip is not part of observable(); the SSM "
+                             "pipeline needs the tip among the observed quantities")
+        idx.append(int(hit[0]))
+    return np.array(idx)
+
+
+def _run_jobs(spec, jobs, n_jobs, backend, progress, parts_dir, desc):
+    from joblib import Parallel, delayed, parallel_config
+    from tqdm.auto import tqdm
+
+    results: list = [None] * len(jobs)
+    todo = []
+    for i, job in enumerate(jobs):
+        if parts_dir is not None:
+            f = parts_dir / f"{job['key']}.npz"
+            if f.is_file():
+                try:
+                    with np.load(f) as z:
+                        results[i] = {k: z[k] for k in z.files}
+                    continue
+                except Exception:
+                    pass
+        todo.append(i)
+    if backend == "ray":
+        from ray.util.joblib import register_ray  # type: ignore
+        register_ray()
+    elif backend == "dask":
+        import dask.distributed  # type: ignore  # noqa: F401  (registers the backend)
+    ctx = parallel_config(backend=backend) if backend else nullcontext()
+    bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, disable=not progress,
+               unit="ep")
+    with ctx:
+        gen = Parallel(n_jobs=n_jobs, return_as="generator")(
+            delayed(_episode)(spec, jobs[i]) for i in todo)
+        for i, res in zip(todo, gen):
+            results[i] = res
+            if parts_dir is not None:
+                f = parts_dir / f"{jobs[i]['key']}.npz"
+                tmp = f.with_suffix(".tmp")
+                with open(tmp, "wb") as fh:
+                    np.savez(fh, **res)
+                os.replace(tmp, f)
+            bar.update(1)
+    bar.close()
+    return results
+
+
+def probe(robot, seed: int = 0, n_jobs: int = 1, backend: str | None = None,
+          progress: bool = True, parts_dir=None, robot_kwargs: dict | None = None,
+          **params) -> ProbeData:
+    """Probe ``robot`` (a Robot, or a name of ``assm_gym.robots.ROBOTS``) for SSM learning.
+
+    ``params`` override the robot's :data:`PRESETS` (``n_static``, ``n_decays``,
+    ``n_test``, ``t_decay`` [s], ``t_push`` [s], ``push`` (fraction of the input
+    half-range), ``t_ctrl`` [s], ``delta`` (input units), ``knot_dt`` [s], ``t_large``
+    [s], ``delta_large`` ("auto" = the largest static input magnitude per input),
+    ``settle`` [s]). ``parts_dir``: a folder caching finished episodes (resumable).
+    Returns a :class:`ProbeData`; the same seed gives the same data.
+    """
+    robot_kwargs = dict(robot_kwargs or {})
+    if isinstance(robot, str):
+        spec = (robot, robot_kwargs)
+        robot = _get_robot(spec)
+    else:
+        spec = robot
+    params = preset(robot.name, **params)
+    ss = np.random.SeedSequence(seed)
+    rng_static = np.random.default_rng(ss.spawn(1)[0])
+    U_s = static_inputs(robot, params, rng_static)
+    tip_index = _tip_index(robot)
+    dl = params["delta_large"]
+    delta_large = (np.max(np.abs(U_s), axis=0) if dl == "auto" else
+                   np.broadcast_to(np.asarray(dl, dtype=float), (robot.n_u,)))
+    delta_large = np.maximum(delta_large, 1e-12)
+    tag = hashlib.sha256(json.dumps([robot.name, robot_kwargs, to_jsonable(params), seed],
+                                    sort_keys=True).encode()).hexdigest()[:12]
+    if parts_dir is not None:
+        parts_dir = Path(parts_dir)
+        parts_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    statics = _run_jobs(spec, [dict(kind="static", u_s=u.tolist(), key=f"{tag}_s{i}")
+                               for i, u in enumerate(U_s)], n_jobs, backend, progress,
+                        parts_dir, f"statics {robot.name}")
+    X_s = [r["x"] for r in statics]
+    base = dict(settle=params["settle"])
+    jobs = []
+    for i, u in enumerate(U_s):
+        for j in range(int(params["n_decays"])):
+            jobs.append(dict(base, kind="decay", u_s=u.tolist(), push=params["push"], x_s=X_s[i],
+                             t_push=params["t_push"], t_decay=params["t_decay"],
+                             seed=[seed, 1, i, j], key=f"{tag}_d{i}_{j}"))
+    for i, u in enumerate(U_s):
+        jobs.append(dict(base, kind="ctrl", u_s=u.tolist(), delta=params["delta"], x_s=X_s[i],
+                         t=params["t_ctrl"], knot_dt=params["knot_dt"], seed=[seed, 2, i],
+                         key=f"{tag}_c{i}"))
+    jobs.append(dict(base, kind="ctrl", u_s=U_s[0].tolist(), delta=delta_large.tolist(), x_s=X_s[0],
+                     t=params["t_large"], knot_dt=params["knot_dt"], seed=[seed, 3, 0],
+                     key=f"{tag}_L"))
+    res = _run_jobs(spec, jobs, n_jobs, backend, progress, parts_dir, f"probe {robot.name}")
+    wall = time.perf_counter() - t0
+    nd, n_test = int(params["n_decays"]), int(params["n_test"])
+    decays, controlled = [], []
+    for i, u in enumerate(U_s):
+        rs = res[i * nd:(i + 1) * nd]
+        decays.append(DecaySet(u, rs[0]["obs_s"], rs[0]["z_s"], np.stack([r["obs"] for r in rs]),
+                               n_test, robot.dt))
+    off = len(U_s) * nd
+    for i, u in enumerate(U_s):
+        r = res[off + i]
+        controlled.append(ControlledRun(u, r["obs_s"], r["z_s"], r["obs"], r["u"], robot.dt,
+                                        float(np.max(np.atleast_1d(params["delta"])))))
+    r = res[-1]
+    large = ControlledRun(U_s[0], r["obs_s"], r["z_s"], r["obs"], r["u"], robot.dt,
+                          float(np.max(delta_large)))
+    return ProbeData(robot.name, robot_kwargs, robot.dt, robot.n_u, robot.n_w,
+                     decays[0].obs_s.size, tip_index, robot.u_low.copy(), robot.u_high.copy(),
+                     params, int(seed), decays, controlled, large, 0,
+                     extra={"wall_s": round(wall, 2), "n_jobs": n_jobs,
+                            "delta_large": delta_large.tolist()})
+
+
+# -- command line ---------------------------------------------------------------------------------
+def _kv(s: str):
+    k, _, v = s.partition("=")
+    try:
+        return k, json.loads(v)
+    except json.JSONDecodeError:
+        return k, v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="assm-probe", description="Probe a robot (decays about static points, controlled "
+        "runs) and write one data-set file with its parameters, seed and hash.")
+    ap.add_argument("robot", help="robot name in assm_gym.robots.ROBOTS (e.g. double_pendulum)")
+    ap.add_argument("-o", "--out", help="output .npz (default data/<robot>_s<seed>.npz)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("-j", "--jobs", type=int, default=2, help="parallel episodes (joblib n_jobs)")
+    ap.add_argument("--backend", default=None,
+                    help="joblib backend (loky, threading, ray, dask); default loky")
+    ap.add_argument("--robot-kw", action="append", default=[], metavar="KEY=VALUE",
+                    help="robot constructor argument (JSON value), repeatable")
+    for name, typ, hlp in [("n-static", int, "number of static points incl. the origin"),
+                           ("n-decays", int, "decays per static point"),
+                           ("n-test", int, "of which test decays"),
+                           ("t-decay", float, "decay length [s]"),
+                           ("t-push", float, "push duration [s]"),
+                           ("push", float, "push amplitude, fraction of the input half-range"),
+                           ("t-ctrl", float, "controlled run length per static point [s]"),
+                           ("delta", float, "bound of the controlled deviations (input units)"),
+                           ("knot-dt", float, "knot spacing of the random deviations [s]"),
+                           ("t-large", float, "length of the large-input run [s]"),
+                           ("grid", int, "pendulum: static grid size per angle")]:
+        ap.add_argument(f"--{name}", type=typ, default=None, help=hlp)
+    ap.add_argument("--delta-large", default=None,
+                    help='large-input bound for B(0): a number or "auto"')
+    ap.add_argument("--resume", action="store_true",
+                    help="cache finished episodes in <out>.parts/ and reuse them")
+    ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    return ap
+
+
+def main(argv=None) -> int:
+    """Entry point of ``assm-probe``."""
+    args = build_parser().parse_args(argv)
+    out = Path(args.out or f"data/{args.robot}_s{args.seed}.npz")
+    over = {k.replace("-", "_"): getattr(args, k.replace("-", "_")) for k in
+            ["n-static", "n-decays", "n-test", "t-decay", "t-push", "push", "t-ctrl", "delta",
+             "knot-dt", "t-large", "grid"]}
+    if args.delta_large is not None:
+        over["delta_large"] = args.delta_large if args.delta_large == "auto" else float(args.delta_large)
+    kw = dict(_kv(s) for s in args.robot_kw)
+    parts = Path(str(out) + ".parts") if args.resume else None
+    try:
+        data = probe(args.robot, seed=args.seed, n_jobs=args.jobs, backend=args.backend,
+                     progress=not args.quiet, parts_dir=parts, robot_kwargs=kw, **over)
+    except (KeyError, ValueError) as e:
+        print(f"assm-probe: {e}", file=sys.stderr)
+        return 2
+    data.save(out)
+    if parts is not None:
+        shutil.rmtree(parts, ignore_errors=True)
+    print(data.summary())
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {data.extra['wall_s']:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,292 @@
+"""Fast tests of the SSM learning pipeline (controllers.ssm): the whole file runs in well
+under two minutes on two cores."""
+from __future__ import annotations
+
+import math
+import zipfile
+
+import numpy as np
+import pytest
+
+from controllers.ssm import (MIDW, QPR, AdiabaticSSM, FirstOrderSSM, SSMFileError, StaticSSM,
+                             ZerothOrderSSM, delay_embed, delay_unembed, fit_static,
+                             finite_difference, load_dataset, load_model, monomial_exponents,
+                             monomials, monomials_jacobian, probe)
+from controllers.ssm.features import current_selector, monomial_index, nmte
+from controllers.ssm.fileio import atomic_write_npz, read_npz
+from controllers.ssm.validate import open_loop_validation, pendulum_adiabatic_test
+
+
+# -- monomials, delays, differences ----------------------------------------------------------
+def test_monomial_order_matches_graded_sklearn_order_and_round_trips():
+    E = monomial_exponents(2, 3)
+    assert E.tolist() == [[1, 0], [0, 1], [2, 0], [1, 1], [0, 2], [3, 0], [2, 1], [1, 2], [0, 3]]
+    for d, n in [(1, 4), (2, 3), (3, 2), (5, 4), (6, 2)]:
+        E = monomial_exponents(d, n)
+        assert len(E) == math.comb(d + n, d) - 1
+        assert np.all(np.diff(E.sum(axis=1)) >= 0)               # graded
+        for i, e in enumerate(E):                                 # index <-> exponent
+            assert monomial_index(E, e) == i
+    E = monomial_exponents(3, 3)
+    rng = np.random.default_rng(0)
+    r = rng.normal(size=(7, 3))
+    assert np.allclose(monomials(r, E), np.prod(r[:, None, :] ** E[None], axis=-1), atol=1e-14)
+    J = monomials_jacobian(r, E)
+    eps = 1e-6
+    Jn = np.stack([(monomials(r + eps * np.eye(3)[j], E) - monomials(r - eps * np.eye(3)[j], E))
+                   / (2 * eps) for j in range(3)], axis=-1)
+    assert np.allclose(J, Jn, atol=1e-7)
+
+
+def test_delay_embedding_round_trip_oldest_first():
+    rng = np.random.default_rng(1)
+    z = rng.normal(size=(50, 3))
+    y = delay_embed(z, 4)
+    assert y.shape == (47, 12)
+    assert np.array_equal(y[5], np.concatenate([z[5], z[6], z[7], z[8]]))   # current last
+    assert np.array_equal(delay_unembed(y, 4), z)
+    C = current_selector(3, 4, [0, 1, 2])
+    assert np.array_equal(y @ C.T, z[3:])
+    assert np.array_equal(delay_embed(z, 1), z)
+    ys = delay_embed(z, 3, stride=4)                   # tau = 4 samples
+    assert ys.shape == (42, 9)
+    assert np.array_equal(ys[0], np.concatenate([z[0], z[4], z[8]]))
+    assert np.array_equal(delay_unembed(ys, 3, stride=4), z)
+
+
+def test_finite_difference_is_exact_for_polynomials_of_its_order():
+    t = np.arange(40) * 0.1
+    x = 0.3 * t ** 8 - t ** 3 + 2
+    dx = 2.4 * t ** 7 - 3 * t ** 2
+    assert np.allclose(finite_difference(x, 0.1, 8), dx[4:-4], rtol=1e-8, atol=1e-6)
+    assert not np.allclose(finite_difference(x, 0.1, 2), dx[1:-1], rtol=1e-8, atol=1e-6)
+
+
+# -- a synthetic system with a known invariant graph and dynamics ---------------------------------
+def _synthetic(n_traj=6, T=800, dt=0.01, seed=0):
+    """r' = R phi(r) (cubic), y = W phi(r) in R^4 (graph over the first two coordinates)."""
+    E = monomial_exponents(2, 3)
+    R = np.zeros((2, 9))
+    R[:, :2] = [[-0.3, 2.0], [-2.0, -0.3]]
+    R[0, 2], R[1, 3], R[0, 5], R[1, 8] = 0.4, -0.3, -0.5, -0.2
+    W = np.zeros((4, 9))
+    W[0, 0] = W[1, 1] = 1.0
+    W[2, 2], W[2, 4], W[3, 3], W[2, 5], W[3, 7] = 0.5, -0.4, 0.8, 0.3, -0.6
+    rng = np.random.default_rng(seed)
+    h, sub = dt / 10, 10
+    f = lambda r: monomials(r, E) @ R.T  # noqa: E731
+    r = rng.uniform(-0.6, 0.6, (n_traj, 2))           # all trajectories in one batch
+    rs = [r]
+    for _ in range(T - 1):
+        for _ in range(sub):
+            k1 = f(r); k2 = f(r + h / 2 * k1); k3 = f(r + h / 2 * k2); k4 = f(r + h * k3)
+            r = r + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        rs.append(r)
+    rs = np.stack(rs, axis=1)
+    return [monomials(x, E) @ W.T for x in rs], R, W
+
+
+def test_learning_recovers_a_known_polynomial_system_exactly():
+    trajs, R, W = _synthetic()
+    V = np.eye(4)[:, :2]
+    ssm = StaticSSM(dim=2, n_w=3, n_r=3, V=V, dt=0.01).fit(trajs[:5])
+    assert np.abs(ssm.W_ - W).max() < 1e-8
+    assert np.abs(ssm.R_ - R).max() < 1e-6
+    assert ssm.score(trajs[5:]) < 1e-4
+    # with the SVD chart the coefficients change with the chart, but the linear spectrum
+    # is chart-independent and the predictions stay exact
+    svd = StaticSSM(dim=2, n_w=3, n_r=3, dt=0.01).fit(trajs[:5])
+    lam = np.sort_complex(svd.linear_spectrum())
+    assert np.allclose(lam, np.sort_complex(np.linalg.eigvals(R[:, :2])), rtol=2e-3)
+    assert svd.score(trajs[5:]) < 0.5
+    # a wrong (too low) order is measurably worse: the test can fail
+    assert StaticSSM(dim=2, n_w=1, n_r=1, dt=0.01).fit(trajs[:5]).score(trajs[5:]) > 1.0
+
+
+# -- interpolation ---------------------------------------------------------------------------------
+def test_midw_reproduces_nodes_and_is_a_convex_combination():
+    rng = np.random.default_rng(2)
+    Q = rng.uniform(-1, 1, (25, 2))
+    Z = rng.normal(size=(25, 6))
+    f = MIDW(k=8, l=2).fit(Q, Z)
+    assert np.allclose(f(Q), Z, atol=1e-12)
+    q = rng.uniform(-1.2, 1.2, (200, 2))
+    a = f.weights(q)
+    assert np.all(a >= 0) and np.allclose(a.sum(axis=1), 1.0)
+    assert np.all((a > 0).sum(axis=1) <= 8)
+    vals = f(q)
+    assert np.allclose(vals, a @ Z)
+    assert np.all(vals <= Z.max(axis=0) + 1e-12) and np.all(vals >= Z.min(axis=0) - 1e-12)
+    # not a constant: queries near different nodes see different values
+    assert np.ptp(vals[:, 0]) > 0.5 * np.ptp(Z[:, 0])
+
+
+def test_qpr_recovers_a_quadratic_field_exactly():
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(-1, 1, (15, 2))
+    A = rng.normal(size=(6, 4))
+    field = lambda q: np.stack([np.ones(len(q)), q[:, 0], q[:, 1], q[:, 0] ** 2,  # noqa: E731
+                                q[:, 0] * q[:, 1], q[:, 1] ** 2], axis=1) @ A
+    f = QPR(degree=2).fit(Q, field(Q))
+    q = rng.uniform(-2, 2, (50, 2))
+    assert np.allclose(f(q), field(q), atol=1e-9)
+    cubic = QPR(degree=2).fit(Q, Q[:, :1] ** 3)
+    assert not np.allclose(cubic(q), q[:, :1] ** 3, atol=1e-3)
+
+
+# -- the pendulum end to end (small data), model files, Jacobians ----------------------------------------
+SETTINGS = dict(dim=2, n_w=3, n_r=3, t_trunc=2.0)
+
+
+@pytest.fixture(scope="module")
+def pendulum_data(tmp_path_factory):
+    data = probe("double_pendulum", seed=0, n_jobs=1, progress=False, grid=3, n_decays=3,
+                 t_decay=20.0, t_ctrl=10.0, t_large=20.0)
+    path = tmp_path_factory.mktemp("data") / "pendulum.npz"
+    data.save(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def pendulum_models(pendulum_data):
+    data = load_dataset(pendulum_data)
+    fits = fit_static(data, **SETTINGS)
+    return data, fits, {
+        "adiabatic": AdiabaticSSM(**SETTINGS, interpolation="qpr").fit(data, fits),
+        "first": FirstOrderSSM(**SETTINGS, interpolation="qpr").fit(data, fits),
+        "zeroth": ZerothOrderSSM(**SETTINGS).fit(data, fits),
+        "adiabatic_midw": AdiabaticSSM(**SETTINGS, interpolation="midw").fit(data, fits)}
+
+
+def test_probing_is_seeded_and_backend_independent(tmp_path_factory):
+    kw = dict(progress=False, grid=2, n_decays=2, t_decay=1.0, t_ctrl=0.5, t_large=0.5)
+    a = probe("double_pendulum", seed=4, n_jobs=1, **kw)
+    b = probe("double_pendulum", seed=4, n_jobs=2, **kw)
+    c = probe("double_pendulum", seed=5, n_jobs=1, **kw)
+    assert np.array_equal(np.stack([d.trajectories for d in a.decays]),
+                          np.stack([d.trajectories for d in b.decays]))
+    assert np.array_equal(a.large.u, b.large.u)
+    tmp = tmp_path_factory.mktemp("seeded")
+    assert a.save(tmp / "a.npz") == b.save(tmp / "b.npz")     # same data, same hash
+    assert a.hash != c.save(tmp / "c.npz")
+    assert not np.array_equal(a.decays[1].trajectories, c.decays[1].trajectories)
+    assert np.all(np.abs(a.controlled[2].u - a.controlled[2].u_s) <= a.params["delta"] + 1e-12)
+    assert np.allclose(a.decays[0].u_s, 0) and a.origin == 0
+
+
+def test_pendulum_pipeline_reaches_its_nmte_bound(pendulum_models):
+    data, fits, models = pendulum_models
+    assert len(fits.test_nmte) == 9
+    assert np.nanmean(fits.test_nmte) <= 5.0
+    lam = fits.ssms[fits.origin].linear_spectrum()   # the slow pair of the pendulum
+    assert np.allclose(sorted(lam.imag), [-2.675, 2.675], rtol=0.02)
+    assert np.allclose(lam.real, -0.158, rtol=0.1)
+    from assm_gym.robots import make_robot
+    res = pendulum_adiabatic_test(models, make_robot("double_pendulum"), deltas=(0.0, 1.2),
+                                  eps=0.02)
+    for r in res.values():
+        e = r["nmte"]
+        assert e["adiabatic"] < e["zeroth"] and e["first"] < e["zeroth"]
+        assert e["adiabatic"] < 15.0
+
+
+def test_open_loop_validation_per_start_point(pendulum_models):
+    data, _, models = pendulum_models
+    run = data.controlled[4]
+    res = open_loop_validation(models["adiabatic"], run, horizon=0.05, fraction=0.5, seed=1)
+    n_cand = run.u.shape[0] - 5 + 1
+    assert len(res.nmte) == round(0.5 * n_cand) and len(set(res.starts)) == len(res.starts)
+    assert np.all(np.isfinite(res.nmte)) and res.mean < 10.0 and res.mean_ms > 0
+
+
+def test_model_files_round_trip_and_reject_wrong_files(pendulum_models, pendulum_data, tmp_path):
+    data, _, models = pendulum_models
+    y0, U = data.controlled[3].obs[50], data.controlled[3].u[50:80]
+    for name, m in models.items():
+        path = tmp_path / f"{name}.npz"
+        m.save(path)
+        back = load_model(path)
+        assert type(back) is type(m) and back.data_hash_ == data.hash
+        assert np.array_equal(back.simulate(y0, U).z, m.simulate(y0, U).z)
+    assert not list(tmp_path.glob("*.tmp"))
+    with pytest.raises(SSMFileError, match="zeroth"):
+        AdiabaticSSM.load(tmp_path / "zeroth.npz")
+    with pytest.raises(SSMFileError, match="assm_dataset"):
+        load_model(pendulum_data)
+    with pytest.raises(SSMFileError, match="assm_model"):
+        load_dataset(tmp_path / "adiabatic.npz")
+    raw = (tmp_path / "adiabatic.npz").read_bytes()
+    (tmp_path / "cut.npz").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(SSMFileError):
+        load_model(tmp_path / "cut.npz")
+    meta, arrays = read_npz(tmp_path / "adiabatic.npz", "assm_model", (1,))
+    arrays["R0"] = arrays["R0"] + 1e-3                      # edited behind the hash's back
+    atomic_write_npz(tmp_path / "edit.npz", {k: v for k, v in meta.items() if k != "hash"}, arrays)
+    with zipfile.ZipFile(tmp_path / "edit.npz") as zf, zipfile.ZipFile(tmp_path / "bad.npz", "w") as out:
+        for item in zf.infolist():
+            body = zf.read(item)
+            if item.filename == "__hash__.npy":
+                body = zipfile.ZipFile(tmp_path / "adiabatic.npz").read("__hash__.npy")
+            out.writestr(item, body)
+    with pytest.raises(SSMFileError, match="hash"):
+        load_model(tmp_path / "bad.npz")
+    meta2 = {k: v for k, v in meta.items() if k != "hash"}
+    meta2["format_version"] = 99
+    atomic_write_npz(tmp_path / "v99.npz", meta2, arrays)
+    with pytest.raises(SSMFileError, match="version"):
+        load_model(tmp_path / "v99.npz")
+
+
+def test_local_model_jacobians_are_analytic_and_exact(pendulum_models):
+    data, _, models = pendulum_models
+    y = data.controlled[5].obs[120]
+    for m in models.values():
+        loc = m.local(y)
+        r = loc.reduce(y) + np.array([0.05, -0.03])
+        u = data.controlled[5].u[120]
+        A, B = loc.jacobians(r)
+        H = loc.output_jacobian(r)
+        eps = 1e-6
+        An = np.stack([(loc.rhs(r + eps * e, u) - loc.rhs(r - eps * e, u)) / (2 * eps)
+                       for e in np.eye(2)], axis=1)
+        Bn = np.stack([(loc.rhs(r, u + eps * e) - loc.rhs(r, u - eps * e)) / (2 * eps)
+                       for e in np.eye(2)], axis=1)
+        Hn = np.stack([(loc.output(r + eps * e) - loc.output(r - eps * e)) / (2 * eps)
+                       for e in np.eye(2)], axis=1)
+        assert np.allclose(A, An, atol=1e-6) and np.allclose(B, Bn, atol=1e-6)
+        assert np.allclose(H, Hn, atol=1e-6)
+        lin = loc.linearise(r[None], u[None])
+        assert np.allclose(lin.A[0] @ r + lin.B[0] @ u + lin.c[0], loc.rhs(r, u))
+        assert np.allclose(lin.H[0] @ r + lin.g[0], loc.output(r))
+        Ad, Bd, cd = lin.backward_euler(0.01)
+        assert np.allclose(Ad[0], np.linalg.inv(np.eye(2) - 0.01 * lin.A[0]))
+
+
+def test_local_model_is_the_static_point_of_the_observation(pendulum_models):
+    data, _, models = pendulum_models
+    m = models["adiabatic_midw"]
+    for i in [1, 4, 7]:          # at a node, MIDW returns that static SSM exactly
+        loc = m.local(data.decays[i].obs_s)
+        assert np.allclose(loc.y_s, data.decays[i].obs_s, atol=1e-12)
+        assert np.allclose(loc.u_s, data.decays[i].u_s, atol=1e-12)
+        assert np.allclose(loc.reduce(data.decays[i].obs_s), 0.0, atol=1e-12)
+    z = models["zeroth"].local(data.decays[4].obs_s)
+    assert np.allclose(z.u_s, 0.0) and np.allclose(z.R, models["zeroth"].R0_)
+
+
+def test_nmte_definition():
+    y = np.array([[1.0, 0.0], [0.0, 2.0], [0.0, -1.0]])
+    assert nmte(y + [0.2, 0.0], y) == pytest.approx(10.0)
+    # averaged over trajectories: (10% + 0%) / 2
+    assert nmte([y + [0.2, 0.0], 2 * y], [y, 2 * y]) == pytest.approx(5.0)
+
+
+def test_command_lines_have_help(capsys):
+    import importlib
+    for mod in (importlib.import_module("controllers.ssm.probing"),
+                importlib.import_module("controllers.ssm.learning")):
+        with pytest.raises(SystemExit) as e:
+            mod.main(["--help"])
+        assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "assm-probe" in out and "assm-learn" in out
