@@ -25,9 +25,16 @@ Two stiffness matrices are used (K = -df/dx):
   what stiffens the hanging trunk under gravity; used by the static solver and for
   the spectrum.
 
-Rotations: a warm-started iteration (Mueller et al. 2016, quaternion update) in the
-dynamics, the exact polar rotation (scaled Newton) in statics. The stored rotation
+Rotations: a warm-started iteration (Mueller et al. 2016, quaternion update; two
+iterations per step) in the dynamics, the exact polar rotation (the same update run
+to convergence, R^T F symmetric to round-off) in statics. The stored rotation
 of each tet is a unit quaternion (w, x, y, z).
+
+Volumetric locking: with nu = 0.45 one incompressibility constraint per tet over-
+constrains the structured mesh (a notch-free cylinder is 2x too stiff in bending at
+the default resolution). :func:`prism_pass` replaces the per-tet volumetric term by
+one averaged over each prism of three tets, theta_p = sum_e V_e tr(eps_e) / V_p
+(energy lam / 2 V_p theta_p^2); the kernels then run with lam = 0 per tet.
 
 The dynamic system matrix is assembled straight into LAPACK's lower banded storage
 (``ab[I - J, J] = A[I, J]``), DOFs node-major over the free nodes (which follow the
@@ -148,30 +155,32 @@ def _mueller(F, q, R, iters):
 
 @nb.njit(cache=True)
 def _polar_exact(F, q, R):
-    """Exact polar rotation of F by the scaled Newton iteration
-    R <- (gamma R + R^-T / gamma) / 2; stores it in R and q. Returns False when
-    det F <= 0 (no proper rotation)."""
+    """Exact polar rotation of F: Mueller updates from the warm start q until the
+    update angle is below 1e-14 (then R^T F is symmetric to round-off). Stores it
+    in R and q. Returns False when det F <= 0 (no proper rotation)."""
     det = (F[0, 0] * (F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1])
            - F[0, 1] * (F[1, 0] * F[2, 2] - F[1, 2] * F[2, 0])
            + F[0, 2] * (F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]))
     if not det > 0:
         return False
-    X = F.copy()
-    Y = np.empty((3, 3))
-    for it in range(60):
-        Xi = np.linalg.inv(X)
-        nx = np.sqrt(np.sum(X * X))
-        ni = np.sqrt(np.sum(Xi * Xi))
-        gam = np.sqrt(ni / nx)
-        delta = 0.0
+    for it in range(200):
+        _quat_to_mat(q, R)
+        ox = 0.0
+        oy = 0.0
+        oz = 0.0
+        dot = 0.0
         for i in range(3):
-            for j in range(3):
-                Y[i, j] = 0.5 * (gam * X[i, j] + Xi[j, i] / gam)
-                delta += (Y[i, j] - X[i, j]) ** 2
-        X[:, :] = Y
-        if delta < 1e-30:
+            rx, ry, rz = R[0, i], R[1, i], R[2, i]
+            fx, fy, fz = F[0, i], F[1, i], F[2, i]
+            ox += ry * fz - rz * fy
+            oy += rz * fx - rx * fz
+            oz += rx * fy - ry * fx
+            dot += rx * fx + ry * fy + rz * fz
+        d = abs(dot) + 1e-300
+        ang = np.sqrt(ox * ox + oy * oy + oz * oz) / d
+        if ang < 1e-14:
             break
-    _mat_to_quat(X, q)
+        _mueller(F, q, R, 1)
     _quat_to_mat(q, R)
     return True
 
@@ -179,25 +188,27 @@ def _polar_exact(F, q, R):
 # ---------------------------------------------------------------------------
 # the element pass of the dynamic step
 # ---------------------------------------------------------------------------
-@nb.njit(cache=True)
-def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, n_fixed, kscale, ab,
-                 f, kv):
+@nb.njit(cache=True, fastmath=True)
+def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fixed,
+                 f, kv, with_kv=True):
     """Per-tet rotations, elastic forces, and the warped stiffness K_w.
 
     Args:
         x, v: (N, 3) positions [mm] and velocities [mm/s].
         tets, g, vol: connectivity, reference gradients, volumes.
-        mu, lam: Lame parameters [kg/(mm s^2)].
+        mu, lam: Lame parameters [kPa].
         quats: (E, 4) rotation cache, updated in place (warm start).
-        iters: Mueller iterations per tet (<= 0: exact polar decomposition).
-        n_fixed: number of clamped nodes (they come first).
-        kscale: factor on K_w written into ``ab`` (h (h + b) for the step).
-        ab: (kd + 1, n_free_dofs) lower banded storage, ADDED to; None-like size 0
-            skips assembly.
+        iters: Mueller iterations per tet (0: exact polar decomposition; < 0: use
+            the rotations in ``quats`` as they are).
+        kscale: factor on K_w added into ``ab`` (h (h + b) for the step).
+        ab: flat (Fortran order) lower band storage (kd + 1, n_free), ADDED to;
+            size 0 skips the assembly.
+        ld: kd + 1, the leading dimension of the band storage.
+        n_fixed: the number of clamped nodes (they come first).
         f: (N, 3) elastic force [mN], overwritten.
-        kv: (N, 3) K_w v [mN/s], overwritten.
+        kv: (N, 3) K_w v [mN/s], overwritten (computed when ``with_kv``).
 
-    Returns the smallest volume ratio det F over the tets (<= 0: inverted).
+    Returns the smallest det F over the tets (<= 0: an inverted element).
     """
     ne = tets.shape[0]
     f[:, :] = 0.0
@@ -205,9 +216,9 @@ def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, n_fixed, kscale, ab,
     F = np.empty((3, 3))
     R = np.empty((3, 3))
     P = np.empty((3, 3))
+    T = np.empty((3, 3))
     h = np.empty((4, 3))
-    Kab = np.empty((3, 3))
-    assemble = ab.shape[1] > 0
+    assemble = ab.shape[0] > 0
     jmin = np.inf
     for e in range(ne):
         for i in range(3):
@@ -224,89 +235,131 @@ def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, n_fixed, kscale, ab,
         q = quats[e]
         if iters > 0:
             _mueller(F, q, R, iters)
-        else:
-            if not _polar_exact(F, q, R):
-                _mueller(F, q, R, 20)
-        # eps = sym(R^T F) - I ; sigma ; P = R sigma
-        tr = 0.0
-        for i in range(3):
-            for j in range(3):
-                sij = 0.0
-                sji = 0.0
-                for k in range(3):
-                    sij += R[k, i] * F[k, j]
-                    sji += R[k, j] * F[k, i]
-                P[i, j] = 0.5 * (sij + sji)
-            P[i, i] -= 1.0
-            tr += P[i, i]
-        for i in range(3):
-            for j in range(3):
-                P[i, j] *= 2 * mu
-            P[i, i] += lam * tr
-        # P <- R sigma (use Kab as temp)
+        elif iters < 0:
+            _quat_to_mat(q, R)
+        elif not _polar_exact(F, q, R):
+            _mueller(F, q, R, 20)
+        # sigma = 2 mu eps + lam tr(eps) I with eps = sym(R^T F) - I
         for i in range(3):
             for j in range(3):
                 s = 0.0
                 for k in range(3):
-                    s += R[i, k] * P[k, j]
-                Kab[i, j] = s
+                    s += R[k, i] * F[k, j]
+                T[i, j] = s
+        tr = T[0, 0] + T[1, 1] + T[2, 2] - 3.0
+        for i in range(3):
+            for j in range(3):
+                P[i, j] = mu * (T[i, j] + T[j, i])
+            P[i, i] += lam * tr - 2 * mu
+        # T <- R sigma
+        for i in range(3):
+            for j in range(3):
+                T[i, j] = R[i, 0] * P[0, j] + R[i, 1] * P[1, j] + R[i, 2] * P[2, j]
         V = vol[e]
         for a in range(4):
             na = tets[e, a]
             for i in range(3):
-                s = 0.0
-                for j in range(3):
-                    s += Kab[i, j] * g[e, a, j]
-                f[na, i] -= V * s
+                f[na, i] -= V * (T[i, 0] * g[e, a, 0] + T[i, 1] * g[e, a, 1]
+                                 + T[i, 2] * g[e, a, 2])
+        if not (assemble or with_kv):
+            continue
+        # K_w v, matrix-free: kv_a = V [mu Gv g_a + mu W^T h_a + lam tr(W) h_a] with
+        # Gv = sum_b v_b g_b^T and W = sum_b v_b h_b^T
+        for a in range(4):
             for i in range(3):
                 h[a, i] = R[i, 0] * g[e, a, 0] + R[i, 1] * g[e, a, 1] + R[i, 2] * g[e, a, 2]
-        # warped stiffness blocks
+        if with_kv:
+            for i in range(3):
+                for j in range(3):
+                    s1 = 0.0
+                    s2 = 0.0
+                    for b in range(4):
+                        vb = v[tets[e, b], i]
+                        s1 += vb * g[e, b, j]
+                        s2 += vb * h[b, j]
+                    P[i, j] = s1          # Gv
+                    T[i, j] = s2          # W
+            trw = T[0, 0] + T[1, 1] + T[2, 2]
+            for a in range(4):
+                na = tets[e, a]
+                for i in range(3):
+                    kv[na, i] += V * (mu * (P[i, 0] * g[e, a, 0] + P[i, 1] * g[e, a, 1]
+                                            + P[i, 2] * g[e, a, 2])
+                                      + mu * (T[0, i] * h[a, 0] + T[1, i] * h[a, 1]
+                                              + T[2, i] * h[a, 2])
+                                      + lam * trw * h[a, i])
+        if not assemble:
+            continue
+        # warped stiffness blocks K_ab = V [mu (g_a.g_b) I + mu h_b h_a^T + lam h_a h_b^T]
+        # scattered straight into the lower band (ab[J * ld + I - J], I >= J)
+        Vs = kscale * V
         for a in range(4):
             na = tets[e, a]
+            if na < n_fixed:
+                continue
+            fa = 3 * (na - n_fixed)
             for b in range(a, 4):
                 nb_ = tets[e, b]
-                gg = g[e, a, 0] * g[e, b, 0] + g[e, a, 1] * g[e, b, 1] + g[e, a, 2] * g[e, b, 2]
-                for i in range(3):
+                if nb_ < n_fixed:
+                    continue
+                fb = 3 * (nb_ - n_fixed)
+                gg = Vs * mu * (g[e, a, 0] * g[e, b, 0] + g[e, a, 1] * g[e, b, 1]
+                                + g[e, a, 2] * g[e, b, 2])
+                if b == a:               # diagonal block: its lower triangle
                     for k in range(3):
-                        Kab[i, k] = V * (mu * h[b, i] * h[a, k] + lam * h[a, i] * h[b, k])
-                    Kab[i, i] += V * mu * gg
-                # K v (both (a, b) and (b, a) when a != b)
-                for i in range(3):
-                    s = 0.0
+                        for i in range(k, 3):
+                            val = Vs * (mu * h[a, i] * h[a, k] + lam * h[a, i] * h[a, k])
+                            if i == k:
+                                val += gg
+                            ab[(fa + k) * ld + i - k] += val
+                elif fa > fb:            # block (a, b) lies below the diagonal
                     for k in range(3):
-                        s += Kab[i, k] * v[nb_, k]
-                    kv[na, i] += s
-                if b != a:
-                    for k in range(3):
-                        s = 0.0
+                        base = (fb + k) * ld + fa - fb - k
                         for i in range(3):
-                            s += Kab[i, k] * v[na, i]
-                        kv[nb_, k] += s
-                if assemble and na >= n_fixed and nb_ >= n_fixed:
-                    fa = 3 * (na - n_fixed)
-                    fb = 3 * (nb_ - n_fixed)
+                            val = Vs * (mu * h[b, i] * h[a, k] + lam * h[a, i] * h[b, k])
+                            if i == k:
+                                val += gg
+                            ab[base + i] += val
+                else:                    # store its transpose, block (b, a)
                     for i in range(3):
+                        base = (fa + i) * ld + fb - fa - i
                         for k in range(3):
-                            I = fa + i
-                            J = fb + k
-                            if I >= J:
-                                ab[I - J, J] += kscale * Kab[i, k]
-                            elif a != b:     # transpose block lands in the lower part
-                                ab[J - I, I] += kscale * Kab[i, k]
+                            val = Vs * (mu * h[b, i] * h[a, k] + lam * h[a, i] * h[b, k])
+                            if i == k:
+                                val += gg
+                            ab[base + k] += val
     return jmin
 
 
+@nb.njit(cache=True, inline="always")
+def _cross_mat(a, C):
+    C[0, 0] = 0.0
+    C[0, 1] = -a[2]
+    C[0, 2] = a[1]
+    C[1, 0] = a[2]
+    C[1, 1] = 0.0
+    C[1, 2] = -a[0]
+    C[2, 0] = -a[1]
+    C[2, 1] = a[0]
+    C[2, 2] = 0.0
+
+
 @nb.njit(cache=True)
-def tangent_blocks(x, tets, g, vol, mu, lam, quats, consistent, out):
+def tangent_blocks(x, tets, g, vol, mu, lam, quats, consistent, press, out):
     """Element stiffness blocks (E, 12, 12) [mN/mm] at positions x [mm] with the
     rotations in ``quats`` (call :func:`element_pass` first to set them):
-    K_w, plus the geometric (consistent) term when ``consistent``."""
+    K_w, plus the geometric (consistent) term when ``consistent``. The pressure
+    in the geometric term is lam (tr S - 3), or ``press[e]`` when press has
+    entries (the prism-averaged volumetric mode, with lam = 0 here)."""
     ne = tets.shape[0]
     F = np.empty((3, 3))
     R = np.empty((3, 3))
     S = np.empty((3, 3))
     M = np.empty((3, 3))
     Dt = np.empty((3, 3))
+    Ca = np.empty((3, 3))
+    Cb = np.empty((3, 3))
+    Tm = np.empty((3, 3))
     h = np.empty((4, 3))
     for e in range(ne):
         _quat_to_mat(quats[e], R)
@@ -335,12 +388,22 @@ def tangent_blocks(x, tets, g, vol, mu, lam, quats, consistent, out):
                 for j in range(3):
                     M[i, j] = -S[i, j]
                 M[i, i] += trs
-            Mi = np.linalg.inv(M)
-            c = lam * (trs - 3.0) - 2 * mu
-            for i in range(3):
-                for j in range(3):
-                    M[i, j] = c * Mi[i, j]
-                M[i, i] += mu
+            # M <- mu I + c M^-1 (M symmetric: the adjugate over the determinant)
+            c = (press[e] if press.shape[0] > 0 else lam * (trs - 3.0)) - 2 * mu
+            a00 = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
+            a01 = M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]
+            a02 = M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]
+            a11 = M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]
+            a12 = M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]
+            a22 = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+            dm = M[0, 0] * a00 + M[0, 1] * a01 + M[0, 2] * a02
+            cd = c / dm
+            M[0, 0] = mu + cd * a00
+            M[1, 1] = mu + cd * a11
+            M[2, 2] = mu + cd * a22
+            M[0, 1] = M[1, 0] = cd * a01
+            M[0, 2] = M[2, 0] = cd * a02
+            M[1, 2] = M[2, 1] = cd * a12
             # Dt = R D R^T
             for i in range(3):
                 for j in range(3):
@@ -359,16 +422,20 @@ def tangent_blocks(x, tets, g, vol, mu, lam, quats, consistent, out):
                     out[e, 3 * a + i, 3 * b + i] += V * mu * gg
                 if consistent:
                     # -V [h_a]x Dt [h_b]x
-                    ha = h[a]
-                    hb = h[b]
-                    Ca = np.array([[0.0, -ha[2], ha[1]], [ha[2], 0.0, -ha[0]],
-                                   [-ha[1], ha[0], 0.0]])
-                    Cb = np.array([[0.0, -hb[2], hb[1]], [hb[2], 0.0, -hb[0]],
-                                   [-hb[1], hb[0], 0.0]])
-                    T = Ca @ Dt @ Cb
+                    _cross_mat(h[a], Ca)
+                    _cross_mat(h[b], Cb)
                     for i in range(3):
                         for k in range(3):
-                            out[e, 3 * a + i, 3 * b + k] -= V * T[i, k]
+                            s = 0.0
+                            for l in range(3):
+                                s += Dt[i, l] * Cb[l, k]
+                            Tm[i, k] = s
+                    for i in range(3):
+                        for k in range(3):
+                            s = 0.0
+                            for l in range(3):
+                                s += Ca[i, l] * Tm[l, k]
+                            out[e, 3 * a + i, 3 * b + k] -= V * s
     return out
 
 
@@ -407,27 +474,29 @@ def elastic_energy(x, tets, g, vol, mu, lam, quats):
 # ---------------------------------------------------------------------------
 # solves
 # ---------------------------------------------------------------------------
-def banded_solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve A y = rhs for the SPD matrix in lower banded storage ``ab``
-    (destroyed: overwritten by its Cholesky factor). Raises LinAlgError when A is
-    not positive definite."""
+def banded_solve(ab: np.ndarray, rhs: np.ndarray):
+    """Solve A y = rhs for the SPD matrix in lower banded storage ``ab`` (may be
+    overwritten). Returns ``(y, factor)``, the factor in the same storage. Raises
+    LinAlgError when A is not positive definite."""
     c, info = dpbtrf(ab, lower=1, overwrite_ab=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"banded Cholesky failed (info={info})")
     y, info = dpbtrs(c, rhs, lower=1, overwrite_b=1)
     if info != 0:
         raise np.linalg.LinAlgError(f"banded solve failed (info={info})")
-    return y
+    return y, c
 
 
 class SparsePattern:
-    """Scatter of element blocks (E, 12, 12) into a sparse matrix over free DOFs."""
+    """Scatter of element blocks (E, 3k, 3k) of k-node elements (tets: k = 4,
+    prisms: k = 6) into a sparse matrix over the free DOFs."""
 
-    def __init__(self, tets: np.ndarray, n_fixed: int, n_nodes: int):
-        dof = (3 * (tets[:, :, None] - n_fixed) + np.arange(3)).reshape(len(tets), 12)
-        dof[np.repeat(tets < n_fixed, 3, axis=1)] = -1
-        rows = np.repeat(dof[:, :, None], 12, axis=2)
-        cols = np.repeat(dof[:, None, :], 12, axis=1)
+    def __init__(self, elems: np.ndarray, n_fixed: int, n_nodes: int):
+        k = elems.shape[1]
+        dof = (3 * (elems[:, :, None] - n_fixed) + np.arange(3)).reshape(len(elems), 3 * k)
+        dof[np.repeat(elems < n_fixed, 3, axis=1)] = -1
+        rows = np.repeat(dof[:, :, None], 3 * k, axis=2)
+        cols = np.repeat(dof[:, None, :], 3 * k, axis=1)
         self.mask = ((rows >= 0) & (cols >= 0)).ravel()
         self.rows = rows.ravel()[self.mask]
         self.cols = cols.ravel()[self.mask]
@@ -436,3 +505,84 @@ class SparsePattern:
     def assemble(self, blocks: np.ndarray) -> sparse.csr_matrix:
         data = blocks.reshape(-1)[self.mask]
         return sparse.csr_matrix((data, (self.rows, self.cols)), shape=(self.n, self.n))
+
+
+@nb.njit(cache=True, fastmath=True)
+def prism_pass(x, v, tets, g, vol, quats, pnodes, pslot, pvol, lam, kscale, ab, ld,
+               n_fixed, f, kv, with_kv, press, bvec):
+    """The volumetric (lam) part averaged over each prism of 3 tets (B-bar).
+
+    With theta_p = sum_e V_e (tr(R_e^T F_e) - 3) / V_p, the prism's energy is
+    lam / 2 V_p theta_p^2, its force -lam theta_p b_A on prism node A and its
+    stiffness lam / V_p b_A b_B^T, with b_A = sum_e V_e R_e g_{e,A}. Uses the
+    rotations in ``quats`` (run :func:`element_pass` first). ADDS to f, kv (when
+    ``with_kv``) and ab (when it has entries); writes press[e] = lam theta_p for
+    each tet and bvec (P, 6, 3) = b. Returns the volumetric energy [uJ].
+    """
+    R = np.empty((3, 3))
+    F = np.empty((3, 3))
+    b = np.empty((6, 3))
+    assemble = ab.shape[0] > 0
+    energy = 0.0
+    for p in range(pnodes.shape[0]):
+        b[:, :] = 0.0
+        theta = 0.0
+        for t in range(3):
+            e = 3 * p + t
+            _quat_to_mat(quats[e], R)
+            for i in range(3):
+                for j in range(3):
+                    s = 0.0
+                    for a in range(4):
+                        s += x[tets[e, a], i] * g[e, a, j]
+                    F[i, j] = s
+            tr = -3.0
+            for i in range(3):
+                tr += R[0, i] * F[0, i] + R[1, i] * F[1, i] + R[2, i] * F[2, i]
+            V = vol[e]
+            theta += V * tr
+            for a in range(4):
+                A = pslot[e, a]
+                for i in range(3):
+                    b[A, i] += V * (R[i, 0] * g[e, a, 0] + R[i, 1] * g[e, a, 1]
+                                    + R[i, 2] * g[e, a, 2])
+        Vp = pvol[p]
+        theta /= Vp
+        energy += 0.5 * lam * Vp * theta * theta
+        for t in range(3):
+            press[3 * p + t] = lam * theta
+        bvec[p] = b
+        s = 0.0
+        for A in range(6):
+            n = pnodes[p, A]
+            for i in range(3):
+                f[n, i] -= lam * theta * b[A, i]
+                s += b[A, i] * v[n, i]
+        if with_kv:
+            for A in range(6):
+                n = pnodes[p, A]
+                for i in range(3):
+                    kv[n, i] += lam / Vp * s * b[A, i]
+        if not assemble:
+            continue
+        c = kscale * lam / Vp
+        for A in range(6):
+            na = pnodes[p, A]
+            if na < n_fixed:
+                continue
+            fa = 3 * (na - n_fixed)
+            for B in range(A, 6):
+                nb_ = pnodes[p, B]
+                if nb_ < n_fixed:
+                    continue
+                fb = 3 * (nb_ - n_fixed)
+                for i in range(3):
+                    for k in range(3):
+                        val = c * b[A, i] * b[B, k]
+                        I = fa + i
+                        J = fb + k
+                        if I >= J:
+                            ab[J * ld + I - J] += val
+                        elif A != B:
+                            ab[I * ld + J - I] += val
+    return energy

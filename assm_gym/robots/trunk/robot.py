@@ -4,8 +4,10 @@ Units inside: mm, kg, s (force mN, stiffness mN/mm, stress kPa). World frame z u
 base clamped at z = 0, the trunk hanging along -z. Inputs u = [L0..L3, S0..S3], the
 cable tensions in mN, 0 <= u_i <= 800.
 
-Dynamics: M x'' = f(x) + f_g + B(x) u - C x', with f the corotational elastic force,
-M the lumped mass (42 g in all, by volume), f_g gravity, C = a M + b K_w Rayleigh
+Dynamics: M x'' = f(x) + f_g + B(x) u - C x', with f the corotational elastic force
+(by default with its volumetric part averaged over the three tets of each mesh
+prism, a B-bar that relieves volumetric locking; ``volumetric="tet"`` for plain
+linear tets), M the lumped mass (42 g in all, by volume), f_g gravity, C = a M + b K_w Rayleigh
 damping (a = b = 0.1) on the warped stiffness K_w = R K0 R^T. One linearised implicit
 Euler step per dt (the reference model's semantics):
 
@@ -25,8 +27,12 @@ Matrices for TPWL (``mass_matrix``, ``tangent_stiffness``, ``damping_matrix``,
 """
 from __future__ import annotations
 
+import hashlib
+import time
+
 import numpy as np
 from scipy import sparse
+from scipy.linalg.blas import dsbmv
 from scipy.sparse.linalg import splu
 
 from ..base import Robot, SimulationDiverged
@@ -41,8 +47,9 @@ class Trunk(Robot):
     """The cable-driven soft trunk (see the module docstring).
 
     Args:
-        ds, ds_flank, n_rings: mesh resolution (:func:`.mesh.build_mesh`); the
-            default mesh has 817 nodes in 43 layers of 19.
+        ds, ds_flank, grading, n_rings: mesh resolution (:func:`.mesh.build_mesh`);
+            the default mesh has 1007 nodes (53 layers of 19) and 3744 tets: one
+            slab between notches, two per notch flank, graded toward the neck.
         E: Young's modulus [kPa]; nu: Poisson ratio.
         mass: total mass [kg], lumped at the nodes by volume.
         rayleigh: (a [1/s], b [s]) of C = a M + b K_w.
@@ -50,6 +57,12 @@ class Trunk(Robot):
         dt: step [s].
         polar_iters: Mueller iterations per tet per step (warm-started).
         mesh: a prebuilt :class:`.mesh.TrunkMesh` (overrides the resolution).
+        volumetric: ``"prism"`` (default) averages the volumetric strain over
+            each prism of three tets (a B-bar), which relieves most of the
+            volumetric locking that nu = 0.45 causes in this structured mesh;
+            ``"tet"`` evaluates it per tet, as plain linear tets do (stiffer, and
+            about 1.6x faster: the band is one layer of nodes, 59 DOFs, against
+            74).
     """
 
     name = "trunk"
@@ -59,28 +72,36 @@ class Trunk(Robot):
     input_units = "mN"
     length_scale = 195.0
 
-    def __init__(self, ds: float = 6.0, ds_flank: float = 3.45, n_rings: int = 2,
+    def __init__(self, ds: float = 11.0, ds_flank: float = 1.75, grading: float = 2.0,
+                 n_rings: int = 2,
                  E: float = 450.0, nu: float = 0.45, mass: float = 0.042,
                  rayleigh: tuple[float, float] = (0.1, 0.1), gravity: float = 9810.0,
                  dt: float = 0.01, polar_iters: int = 2,
-                 mesh: TrunkMesh | None = None) -> None:
+                 mesh: TrunkMesh | None = None, volumetric: str = "prism") -> None:
         super().__init__()
         if dt <= 0 or E <= 0 or not 0 <= nu < 0.5 or mass <= 0 or polar_iters < 1:
             raise ValueError("need dt > 0, E > 0, 0 <= nu < 0.5, mass > 0, polar_iters >= 1")
         self.dt = float(dt)
         self.u_low = np.zeros(N_CABLES)
         self.u_high = np.full(N_CABLES, 800.0)
-        self.mesh = mesh if mesh is not None else build_mesh(ds, ds_flank, n_rings)
+        self.mesh = mesh if mesh is not None else build_mesh(ds, ds_flank, n_rings,
+                                                             grading=grading)
         m = self.mesh
         if not np.all(m.fixed[:m.n_fixed]) or m.n_fixed == 0:
             raise ValueError("the clamped nodes must be a non-empty prefix of the nodes")
         q = tet_quality(m.nodes, m.tets)
         if q.min() <= 0:
             raise ValueError(f"mesh has an inverted or degenerate tet (quality {q.min():.3g})")
-        self.params = dict(ds=ds, ds_flank=ds_flank, n_rings=n_rings, E=E, nu=nu,
+        self.params = dict(ds=ds, ds_flank=ds_flank, grading=grading, n_rings=n_rings,
+                           E=E, nu=nu, polar_iters=polar_iters,
                            mass=mass, rayleigh=tuple(rayleigh), gravity=gravity,
-                           mesh_id=id(mesh) if mesh is not None else None)
+                           mesh=hashlib.sha1(m.nodes.tobytes() + m.tets.tobytes()).hexdigest())
         self.mu, self.lam = fem.lame(E, nu)
+        if volumetric not in ("tet", "prism"):
+            raise ValueError("volumetric is 'tet' or 'prism'")
+        self.volumetric = volumetric
+        self.params["volumetric"] = volumetric
+        self._lam_t = self.lam if volumetric == "tet" else 0.0
         self.alpha, self.beta = map(float, rayleigh)
         self.polar_iters = int(polar_iters)
         self.n_fixed = m.n_fixed
@@ -102,9 +123,20 @@ class Trunk(Robot):
         self.n_free = 3 * nf
         self.free_dofs = np.arange(3 * self.n_fixed, 3 * m.n_nodes)
         self.m_free = np.repeat(self.m_node[self.n_fixed:], 3)
-        self.kd = m.half_bandwidth()
+        prism_on = (m.prisms >= self.n_fixed).any(axis=1)
+        assert np.array_equal(np.repeat(prism_on, 3), active)
+        self.pnodes = np.ascontiguousarray(m.prisms[prism_on])
+        self.pslot = np.array([[int(np.flatnonzero(self.pnodes[e // 3] == n)[0])
+                                for n in self.tets[e]] for e in range(len(self.tets))],
+                              dtype=np.int64)
+        self.pvol = self.vol.reshape(-1, 3).sum(axis=1)
+        self._press = np.zeros(len(self.tets) if volumetric == "prism" else 0)
+        self._bvec = np.zeros((len(self.pnodes), 6, 3))
+        self._ppattern = fem.SparsePattern(self.pnodes, self.n_fixed, m.n_nodes)
+        self.kd = m.half_bandwidth(prisms=volumetric == "prism")
         self._ab = np.zeros((self.kd + 1, self.n_free), order="F")
-        self._no_ab = np.zeros((1, 0), order="F")
+        self._ab_flat = self._ab.reshape(-1, order="F")       # a view
+        self._no_ab = np.zeros(0)
         self._f = np.zeros((m.n_nodes, 3))
         self._kv = np.zeros((m.n_nodes, 3))
         self._pattern = fem.SparsePattern(self.tets, self.n_fixed, m.n_nodes)
@@ -119,9 +151,21 @@ class Trunk(Robot):
     # -- forces --------------------------------------------------------------------
     def _exact_rotations(self, x: np.ndarray, q: np.ndarray) -> float:
         """Exact polar rotations at positions x into q; returns min det F."""
-        return fem.element_pass(x, self.v * 0.0, self.tets, self.g, self.vol, self.mu,
-                                self.lam, q, 0, self.n_fixed, 0.0, self._no_ab,
-                                self._f, self._kv)
+        jmin = fem.element_pass(x, x, self.tets, self.g, self.vol, self.mu,
+                                self._lam_t, q, 0, 0.0, self._no_ab, 1, 0,
+                                self._f, self._kv, False)
+        self._vol_energy = self._prism(x, x, q, 0.0, self._no_ab, False)
+        return jmin
+
+    def _prism(self, x, v, q, kscale, ab, with_kv) -> float:
+        """Add the prism-averaged volumetric terms (volumetric="prism") to the
+        force/K_w v buffers and the band; returns their energy [uJ]."""
+        if self.volumetric != "prism":
+            return 0.0
+        return fem.prism_pass(x, v, self.tets, self.g, self.vol, q, self.pnodes,
+                              self.pslot, self.pvol, self.lam, kscale, ab, self.kd + 1,
+                              self.n_fixed, self._f, self._kv, with_kv, self._press,
+                              self._bvec)
 
     def _total_force(self, x: np.ndarray, u: np.ndarray, q: np.ndarray) -> np.ndarray:
         """f(x) + f_g + B(x) u (N, 3) [mN] with exact rotations (stored in q)."""
@@ -135,7 +179,8 @@ class Trunk(Robot):
     def _potential(self, x: np.ndarray, u: np.ndarray, q: np.ndarray) -> float:
         """Total potential energy [uJ]: elastic + gravity + sum_i u_i L_i(x)."""
         self._exact_rotations(x, q)
-        el = fem.elastic_energy(x, self.tets, self.g, self.vol, self.mu, self.lam, q)
+        el = fem.elastic_energy(x, self.tets, self.g, self.vol, self.mu, self._lam_t, q)
+        el += self._vol_energy
         return el - float(np.sum(self.f_grav * x)) + float(u @ self.cables.lengths(x))
 
     def _stiffness(self, x: np.ndarray, q: np.ndarray, consistent: bool = True,
@@ -143,9 +188,13 @@ class Trunk(Robot):
         """-d(force)/dx over the free DOFs [mN/mm] at x with rotations q:
         consistent tangent (or K_w) plus the cable stiffness for tensions u."""
         blocks = np.empty((len(self.tets), 12, 12))
-        fem.tangent_blocks(x, self.tets, self.g, self.vol, self.mu, self.lam, q,
-                           consistent, blocks)
+        fem.tangent_blocks(x, self.tets, self.g, self.vol, self.mu, self._lam_t, q,
+                           consistent, self._press, blocks)
         K = self._pattern.assemble(blocks)
+        if self.volumetric == "prism":     # lam / V_p b b^T (press, b set at x, q)
+            bf = self._bvec.reshape(len(self.pnodes), 18)
+            pb = (self.lam / self.pvol)[:, None, None] * bf[:, :, None] * bf[:, None, :]
+            K = K + self._ppattern.assemble(pb)
         if u is not None and np.any(u > 0):
             r, c, b = self.cables.hessian_blocks(x, u)
             keep = (r >= self.n_fixed) & (c >= self.n_fixed)
@@ -220,12 +269,12 @@ class Trunk(Robot):
         """The static state (zero velocity) under constant tensions ``u`` [mN].
 
         Newton with the consistent tangent from the gravity rest state (or the
-        given ``start`` state), with load stepping (increments of at most 100 mN
+        given ``start`` state), with load stepping (increments of at most 400 mN
         per cable). Returns a full state (see the module docstring).
         """
         u, _ = self.check_input(u)
         x0, _, q0 = self._unpack(self._rest if start is None else np.asarray(start, float))
-        n = max(1, int(np.ceil(np.max(u) / 100.0)))
+        n = max(1, int(np.ceil(np.max(u) / 400.0)))
         x, q = x0.copy(), q0.copy()
         for k in range(1, n + 1):
             x = self._newton(x, u * k / n, q)
@@ -242,14 +291,15 @@ class Trunk(Robot):
         nf = self.n_fixed
         tm = self.timing
         if tm is not None:
-            import time
             t0 = time.perf_counter()
+        q = self.q.copy()
         ab = self._ab
         ab[:] = 0.0
-        q = self.q.copy()
+        kscale = h * (h + b)
         jmin = fem.element_pass(self.x, self.v, self.tets, self.g, self.vol, self.mu,
-                                self.lam, q, self.polar_iters, nf, h * (h + b), ab,
-                                self._f, self._kv)
+                                self._lam_t, q, self.polar_iters, kscale,
+                                self._ab_flat, self.kd + 1, nf, self._f, self._kv, False)
+        self._prism(self.x, self.v, q, kscale, self._ab_flat, False)
         if not jmin > 0:
             raise SimulationDiverged(
                 f"trunk: inverted element (det F = {jmin:.3g}) at t = {self.time:.3f} s")
@@ -258,13 +308,14 @@ class Trunk(Robot):
         f = self._f
         f += self.f_grav
         self.cables.forces(self.x, u, f)
-        rhs = h * (f[nf:].ravel() - a * self.m_free * self.v[nf:].ravel()
-                   - (h + b) * self._kv[nf:].ravel())
+        vf = self.v[nf:].ravel()
+        kv = dsbmv(self.kd, 1.0 / kscale, ab, vf, lower=1)      # K_w v from the band
+        rhs = h * (f[nf:].ravel() - a * self.m_free * vf - (h + b) * kv)
         ab[0] += self.m_free * (1.0 + h * a)
         if tm is not None:
             t2 = time.perf_counter()
         try:
-            dv = fem.banded_solve(ab, rhs)
+            dv, _ = fem.banded_solve(ab, rhs)
         except np.linalg.LinAlgError as exc:
             raise SimulationDiverged(f"trunk: {exc} at t = {self.time:.3f} s") from None
         if tm is not None:
@@ -371,7 +422,11 @@ class Trunk(Robot):
     def energy(self) -> float:
         """Kinetic + elastic + gravitational energy [uJ] (gravity zero at z = 0)."""
         q = self.q.copy()
-        el = fem.elastic_energy(self.x, self.tets, self.g, self.vol, self.mu, self.lam, q)
+        el = fem.elastic_energy(self.x, self.tets, self.g, self.vol, self.mu, self._lam_t, q)
+        if self.volumetric == "prism":
+            f, kv, press, bv = self._f.copy(), self._kv.copy(), self._press.copy(), self._bvec.copy()
+            el += self._prism(self.x, self.x, q, 0.0, self._no_ab, False)
+            self._f, self._kv, self._press, self._bvec = f, kv, press, bv
         kin = 0.5 * float(np.sum(self.m_node[:, None] * self.v ** 2))
         return kin + el - float(np.sum(self.f_grav * self.x))
 
@@ -379,9 +434,9 @@ class Trunk(Robot):
         """Smallest det F over the tets (<= 0: an inverted element)."""
         q = self.q.copy()
         return float(fem.element_pass(self.x, self.v, self.tets, self.g, self.vol,
-                                      self.mu, self.lam, q, 1, self.n_fixed, 0.0,
-                                      self._no_ab, np.zeros_like(self.x),
-                                      np.zeros_like(self.x)))
+                                      self.mu, self._lam_t, q, 1, 0.0, self._no_ab, 1, 0,
+                                      np.zeros_like(self.x), np.zeros_like(self.x),
+                                      False))
 
     def linear_spectrum(self, state=None, k: int = 8, sigma: complex = 0.0):
         """The k eigenvalues [1/s] nearest ``sigma`` of the linearisation
@@ -394,7 +449,8 @@ class Trunk(Robot):
         minv = sparse.diags(1.0 / self.m_free)
         n = self.n_free
         A = sparse.bmat([[None, sparse.identity(n)], [-minv @ K, -minv @ C]]).tocsc()
-        vals = eigs(A.astype(complex), k=k, sigma=sigma, return_eigenvectors=False)
+        vals = eigs(A.astype(complex), k=k, sigma=sigma, ncv=max(2 * k + 1, 30),
+                    return_eigenvectors=False, maxiter=2000)
         return vals[np.lexsort((vals.real, np.abs(vals.imag)))]
 
     # -- rendering ----------------------------------------------------------------------
@@ -404,7 +460,7 @@ class Trunk(Robot):
         notch neck and the tip, and the 8 cables (L0..L3, S0..S3)."""
         m = self.mesh
         x = self.x
-        lines = [x[np.arange(len(m.layer_s)) * m.nodes_per_layer]]
+        lines = [x[m.centreline()]]
         for layer in self._ring_layers():
             ring = m.outer_ring(layer)
             lines.append(x[np.append(ring, ring[0])])

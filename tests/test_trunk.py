@@ -1,0 +1,322 @@
+"""Fast checks of the soft trunk simulator (issue 3, robots.md section 1).
+
+Figures (sag, spectrum, bowl, cylinder convergence) are printed by
+``benchmarks/trunk_validation.py``; these tests hold their physics.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.sparse.linalg import spsolve
+
+from assm_gym.robots import SimulationDiverged, make_robot
+from assm_gym.robots.trunk import Trunk
+from assm_gym.robots.trunk.cables import cable_points_reference
+from assm_gym.robots.trunk.mesh import (build_mesh, neck_radii, notch_centres,
+                                        profile_radius, tet_quality)
+
+
+@pytest.fixture(scope="module")
+def trunk():
+    return Trunk()
+
+
+def test_registered_and_contract(trunk):
+    r = make_robot("trunk")
+    assert isinstance(r, Trunk)
+    assert (r.name, r.n_u, r.n_w, r.units, r.input_units, r.dt) == ("trunk", 8, 3, "mm", "mN", 0.01)
+    assert r.length_scale == 195.0
+    assert np.all(r.u_low == 0) and np.all(r.u_high == 800)
+    np.testing.assert_allclose(r.tip(), 0.0, atol=1e-12)
+
+
+def test_mesh_quality_and_band():
+    for kw in ({}, {"ds": 11, "ds_flank": 3.45, "grading": 1.0}, {"n_rings": 3}):
+        m = build_mesh(**kw)
+        q = tet_quality(m.nodes, m.tets)
+        assert q.min() > 0.02, kw                      # none inverted or degenerate
+        assert m.half_bandwidth() == 3 * m.nodes_per_layer + 2
+        assert np.all(m.fixed[:m.n_fixed]) and not np.any(m.fixed[m.n_fixed:])
+    m = build_mesh()
+    assert 600 <= m.n_nodes <= 1100
+    # prisms (the B-bar's support) add the template's triangle span to the band
+    span = np.ptp(m.template[1], axis=1).max()
+    assert m.half_bandwidth(prisms=True) == 3 * (m.nodes_per_layer + span) + 2
+    # every neck is a layer, with the neck radius (outer polygon area-preserving)
+    for c, rn in zip(notch_centres(), neck_radii()):
+        layer = int(np.argmin(np.abs(m.layer_s - c)))
+        assert abs(m.layer_s[layer] - c) < 1e-9
+        ring = m.nodes[m.outer_ring(layer)]
+        area = 0.5 * np.abs(np.sum(ring[:, 0] * np.roll(ring[:, 1], -1)
+                                   - np.roll(ring[:, 0], -1) * ring[:, 1]))
+        assert area == pytest.approx(np.pi * rn ** 2, rel=1e-9)
+    # the mesh volume is the notched solid of revolution (piecewise-linear r)
+    s = m.layer_s
+    r = profile_radius(s)
+    exact = np.sum(np.pi / 3 * np.diff(s) * (r[:-1] ** 2 + r[:-1] * r[1:] + r[1:] ** 2))
+    from assm_gym.robots.trunk.mesh import signed_volumes
+    assert signed_volumes(m.nodes, m.tets).sum() == pytest.approx(exact, rel=0.03)
+
+
+def test_cables_embedded(trunk):
+    pts = trunk.cables.points(trunk.mesh.nodes)
+    ref = np.concatenate([cable_points_reference(i) for i in range(8)])
+    np.testing.assert_allclose(pts, ref, atol=1e-9)
+    assert trunk.cables.pt_w.min() > -1e-9              # inside their tets
+    np.testing.assert_allclose(ref[20], [0.0, -3.544, -184.37], atol=5e-3)  # L0 end
+    np.testing.assert_allclose(ref[21 * 4 + 9], [0.0, -7.131, -90.94], atol=5e-3)  # S0 end
+    # the cable force is -T dL/dx: B = -dL/dx, checked by finite differences
+    rng = np.random.default_rng(0)
+    x = trunk.x.copy()
+    d = np.zeros_like(x)
+    d[trunk.n_fixed:] = rng.standard_normal((x.shape[0] - trunk.n_fixed, 3))
+    B = trunk.input_matrix()
+    eps = 1e-6
+    dL = (trunk.cables.lengths(x + eps * d) - trunk.cables.lengths(x - eps * d)) / (2 * eps)
+    np.testing.assert_allclose(-d[trunk.n_fixed:].ravel() @ B, dL, rtol=1e-6, atol=1e-8)
+
+
+def test_consistent_tangent_matches_finite_differences(trunk):
+    u = np.array([300.0, 0, 0, 0, 0, 200.0, 0, 0])
+    s = trunk.equilibrium(u)
+    K = trunk.tangent_stiffness(s, u)
+    x = s[:3 * trunk.n_nodes].reshape(-1, 3)
+    d = np.random.default_rng(1).standard_normal(trunk.n_free)
+    eps = 1e-5
+
+    def force(dx):
+        xx = x.copy()
+        xx[trunk.n_fixed:] += dx.reshape(-1, 3)
+        return trunk.force(np.concatenate([xx.ravel(), 0 * xx.ravel()]), u)
+
+    fd = -(force(eps * d) - force(-eps * d)) / (2 * eps)
+    assert np.linalg.norm(fd - K @ d) < 1e-6 * np.linalg.norm(fd)
+    assert abs(K - K.T).max() < 1e-9 * abs(K).max()
+    # the warped stiffness misses the geometric term: it differs at this state
+    Kw = trunk.warped_stiffness(s)
+    assert np.linalg.norm((K - Kw) @ d) > 1e-3 * np.linalg.norm(K @ d)
+
+
+def test_plain_tets_tangent_and_locking(trunk):
+    """volumetric="tet": exact tangent too, a one-layer band, and stiffer (locking)."""
+    tet = Trunk(volumetric="tet")
+    assert tet.kd == 3 * tet.mesh.nodes_per_layer + 2 < trunk.kd
+    s = tet.state
+    K = tet.tangent_stiffness(s)
+    x = s[:3 * tet.n_nodes].reshape(-1, 3)
+    d = np.random.default_rng(2).standard_normal(tet.n_free)
+
+    def force(dx):
+        xx = x.copy()
+        xx[tet.n_fixed:] += dx.reshape(-1, 3)
+        return tet.force(np.concatenate([xx.ravel(), 0 * xx.ravel()]))
+
+    fd = -(force(1e-5 * d) - force(-1e-5 * d)) / 2e-5
+    assert np.linalg.norm(fd - K @ d) < 1e-6 * np.linalg.norm(fd)
+    # the B-bar trunk is softer: it sags more
+    n = 3 * trunk.tip_node + 2
+    assert trunk.state[n] < tet.state[n]
+
+
+def test_gravity_rest_state(trunk):
+    m = trunk.mesh
+    tip0 = m.nodes[m.tip_node]
+    rest = trunk.state
+    sag = rest[3 * m.tip_node + 2] - tip0[2]
+    assert -3.0 < sag < -0.1                              # it hangs lower
+    assert np.max(np.abs(trunk.force(rest))) < 1e-5        # static
+    # the dynamics keeps it: the rest state is a fixed point of the step
+    for _ in range(20):
+        trunk.step(np.zeros(8))
+    assert np.max(np.abs(trunk.tip())) < 1e-6
+    trunk.reset()
+
+
+def test_spectrum_bending_pair_and_gravity_stiffening(trunk):
+    ev = trunk.linear_spectrum(k=2, sigma=11j)
+    nog = Trunk(gravity=0.0)
+    ev0 = nog.linear_spectrum(k=2, sigma=6j)
+    w, w0 = np.abs(ev.imag), np.abs(ev0.imag)
+    assert np.all(ev.real < 0) and np.all(ev0.real < 0)     # damped
+    assert abs(w[0] - w[1]) < 0.05 * w.mean()                # nearly resonant pair
+    assert 0.75 * 10.7 < w.mean() < 1.25 * 10.7              # near the paper's 10.9
+    assert w.mean() > 1.3 * w0.mean()                         # gravity stiffening
+    # the real part is the Rayleigh term on K_w: -(a + b |lambda_0|^2) / 2
+    lam0 = np.abs(ev0).mean()
+    assert ev.real.mean() == pytest.approx(-(0.1 + 0.1 * lam0 ** 2) / 2, rel=0.2)
+
+
+def test_discrete_step_matches_linear_spectrum(trunk):
+    """The linearised pair is what the implicit step shows (with its damping)."""
+    trunk.reset()
+    s = trunk.equilibrium(np.array([150.0, 0, 0, 0, 0, 0, 0, 0]))
+    trunk.state = s
+    ys = []
+    for _ in range(150):
+        trunk.step(np.zeros(8))
+        ys.append(trunk.tip()[1])
+    ys = np.array(ys)
+    crossings = np.flatnonzero(np.diff(np.sign(ys)) != 0)
+    assert len(crossings) >= 4                               # it oscillates
+    period = 2 * np.mean(np.diff(crossings)) * trunk.dt
+    w = trunk.linear_spectrum(k=2, sigma=11j).imag.__abs__().mean()
+    assert 2 * np.pi / period == pytest.approx(w, rel=0.1)
+    assert np.abs(ys[-30:]).max() < 0.3 * np.abs(ys[:30]).max()   # it decays
+    trunk.reset()
+
+
+def test_static_inputs_bend_toward_cable_and_lift(trunk):
+    tips = {}
+    for i in (0, 1, 4):
+        u = np.zeros(8)
+        u[i] = 350.0
+        tips[i] = trunk.static_tip(u)
+    # L0 runs along -y, L1 along -x (see cables.py)
+    assert tips[0][1] < -10 and abs(tips[0][0]) < 0.2 * abs(tips[0][1])
+    assert tips[1][0] < -10 and abs(tips[1][1]) < 0.2 * abs(tips[1][0])
+    assert tips[0][2] > 0.5                                   # the bowl: the tip rises
+    r0, r1 = np.hypot(*tips[0][:2]), np.hypot(*tips[1][:2])
+    assert r0 == pytest.approx(r1, rel=0.1)                   # symmetry of the section
+    assert 0 < -tips[4][1] < -tips[0][1]                       # the short cable bends less
+    # the equilibrium is a fixed point of the dynamics
+    u = np.zeros(8)
+    u[0] = 350.0
+    trunk.state = trunk.equilibrium(u)
+    t0 = trunk.tip()
+    for _ in range(10):
+        trunk.step(u)
+    assert np.max(np.abs(trunk.tip() - t0)) < 1e-3
+    trunk.reset()
+
+
+def test_equilibrium_unique_from_another_start(trunk):
+    u = np.array([150.0, 350, 0, 0, 150, 0, 0, 0])
+    a = trunk.equilibrium(u)
+    other = trunk.equilibrium(np.array([0, 0, 350.0, 0, 0, 0, 350, 0]))
+    b = trunk.equilibrium(u, start=other)
+    n = 3 * trunk.tip_node
+    np.testing.assert_allclose(a[n:n + 3], b[n:n + 3], atol=1e-5)
+
+
+def test_determinism_and_state_roundtrip(trunk):
+    rng = np.random.default_rng(3)
+    us = rng.uniform(0, 500, size=(30, 8))
+
+    def run(r):
+        r.reset()
+        out = []
+        for u in us:
+            r.step(u)
+            out.append(r.state)
+        return np.array(out)
+
+    a, b = run(trunk), run(trunk)
+    assert np.array_equal(a, b)
+    # restore mid-run: the continuation is reproduced bit for bit
+    trunk.state = a[9]
+    trunk.step(us[10])
+    assert np.array_equal(trunk.state, a[10])
+    # a state without the rotation cache (the FE phase space) is accepted too
+    trunk.state = trunk.fe_state
+    assert trunk.state.size == a.shape[1]
+    trunk.reset()
+
+
+def test_bad_input(trunk):
+    trunk.reset()
+    u = np.array([-5.0, 900, 0, 0, 0, 0, 0, 0])
+    assert trunk.step(u) == 2
+    s_clip = trunk.state
+    trunk.reset()
+    trunk.step(np.clip(u, 0, 800))
+    assert np.array_equal(trunk.state, s_clip)
+    for bad in (np.full(8, np.nan), np.array([0, 0, np.inf, 0, 0, 0, 0, 0]), np.zeros(7)):
+        with pytest.raises(ValueError):
+            trunk.step(bad)
+    # an inverted element raises SimulationDiverged and leaves the state as it was
+    trunk.reset()
+    x = trunk.x.copy()
+    n = trunk.tip_node
+    x[n] = x[n - trunk.mesh.nodes_per_layer] + np.array([0, 0, 2.0])   # through its layer
+    trunk.state = np.concatenate([x.ravel(), np.zeros(x.size)])
+    before = trunk.state
+    with pytest.raises(SimulationDiverged):
+        trunk.step(np.zeros(8))
+    assert np.array_equal(trunk.state, before)
+    trunk.reset()
+
+
+def test_large_load_stays_stable(trunk):
+    trunk.reset()
+    u = np.array([800.0, 0, 0, 0, 800, 0, 0, 0])      # a long and a short cable at 800 mN
+    e = []
+    for _ in range(100):
+        trunk.step(u)
+        e.append(trunk.energy())
+    assert trunk.min_volume_ratio() > 0.2
+    assert np.all(np.isfinite(e)) and max(e) < 1e7          # bounded [uJ]
+    assert np.hypot(*trunk.tip()[:2]) > 40                    # it did bend a lot
+    trunk.reset()
+
+
+def test_matrices_for_tpwl(trunk):
+    s = trunk.state
+    M = trunk.mass_matrix()
+    free_mass = trunk.m_node[trunk.n_fixed:].sum()
+    assert M.diagonal().sum() == pytest.approx(3 * free_mass)
+    assert trunk.m_node.sum() == pytest.approx(0.042)
+    K, C = trunk.tangent_stiffness(s), trunk.damping_matrix(s)
+    Kw = trunk.warped_stiffness(s)
+    assert abs(C - (0.1 * M + 0.1 * Kw)).max() < 1e-12 * abs(C).max()
+    B = trunk.input_matrix(s)
+    assert B.shape == (trunk.n_free, 8)
+    u = np.array([10.0, 0, 20, 0, 0, 5, 0, 0])
+    np.testing.assert_allclose(trunk.force(s, u) - trunk.force(s), B @ u, atol=1e-9)
+    assert K.shape == (trunk.n_free, trunk.n_free)
+    np.testing.assert_array_equal(trunk.free_dofs, np.arange(3 * trunk.n_fixed, 3 * trunk.n_nodes))
+
+
+def test_skeleton(trunk):
+    import time
+    trunk.reset()
+    t0 = time.perf_counter()
+    lines = trunk.skeleton()
+    assert time.perf_counter() - t0 < 0.02
+    assert all(l.ndim == 2 and l.shape[1] == 3 for l in lines)
+    centre = lines[0]
+    np.testing.assert_allclose(centre[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(centre[-1], trunk.tip_position())
+    assert len(lines) >= 1 + 3 + 8
+    assert centre[-1][2] < -190                               # hangs along -z
+
+
+def _cylinder_ratio(n_rings, ds, nu=0.45, E=450.0, radius=10.0, volumetric="prism"):
+    """Euler-Bernoulli (+ Timoshenko shear) over FE tip deflection of a clamped
+    notch-free cylinder under a small tip force."""
+    m = build_mesh(ds=ds, n_rings=n_rings, notched=False, r_base=radius, r_tip=radius)
+    r = Trunk(mesh=m, gravity=0.0, nu=nu, E=E, volumetric=volumetric)
+    tip_layer = m.layer_nodes(len(m.layer_s) - 1)
+    f = np.zeros((m.n_nodes, 3))
+    f[tip_layer, 0] = 1.0 / len(tip_layer)                    # 1 mN in all
+    dx = spsolve(r.warped_stiffness().tocsc(), f[r.n_fixed:].ravel()).reshape(-1, 3)
+    delta = dx[r.tip_node - r.n_fixed, 0]
+    P = m.nodes[m.outer_ring(0)][:, :2]
+    xs, ys = P[:, 0], P[:, 1]
+    xn, yn = np.roll(xs, -1), np.roll(ys, -1)
+    cr = xs * yn - xn * ys
+    A, Iy = cr.sum() / 2, (cr * (xs ** 2 + xs * xn + xn ** 2)).sum() / 12
+    L = m.layer_s[-1] - m.layer_s[m.n_fixed // m.nodes_per_layer - 1]
+    G, kappa = E / (2 * (1 + nu)), 6 * (1 + nu) / (7 + 6 * nu)
+    return (L ** 3 / (3 * E * Iy) + L / (kappa * G * A)) / delta
+
+
+def test_cylinder_converges_toward_euler_bernoulli():
+    coarse, fine = _cylinder_ratio(1, 7.0), _cylinder_ratio(2, 5.0)
+    assert coarse > fine > 1.0              # linear tets lock: stiffer, less so when refined
+    assert _cylinder_ratio(2, 5.0, nu=0.0) < 1.5            # without locking it is close
+    # the prism B-bar relieves the volumetric locking of plain tets
+    assert _cylinder_ratio(2, 5.0, volumetric="tet") > 1.3 * fine
+
+
+def test_cylinder_finest_within_15_percent():
+    assert _cylinder_ratio(4, 2.5) < 1.15          # 4819 nodes, a linear solve
