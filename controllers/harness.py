@@ -106,7 +106,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
                                        unwrapped.tube_radius, unwrapped.robot.length_scale),
             **metrics.timing_stats(result.solve_s),
             "n_clipped": n_clipped, "diverged": diverged,
-            "completed": float(result.t[-1] / unwrapped.task.duration),
+            "completed": float(len(result.inputs) / unwrapped.n_steps),  # share of steps run
         }
         return result
     finally:

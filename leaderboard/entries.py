@@ -1,8 +1,8 @@
 """The table of leaderboard entries: controller name -> (factory, env ids it runs on).
 
 A factory takes the env id and returns a fresh Controller (built inside the worker
-process, so entries need not pickle). The reference controller of each env (for the
-relative ISE) is the first entry listed for it in :data:`REFERENCE`.
+process, so entries need not pickle). :data:`REFERENCE` names, per env, the controller
+whose ISE is the denominator of the relative ISE.
 """
 from __future__ import annotations
 
@@ -10,16 +10,20 @@ from typing import Callable
 
 from controllers import Controller, QuasiStaticPD, ZeroInput
 
-TRACKS = ("assm_gym/DoublePendulum-Track-v0", "assm_gym/ShortArm-Trifolium-v0",
-          "assm_gym/LongArm-Spiral-v0")
+PENDULUM = ("assm_gym/DoublePendulum-Track-v0",)
+ARMS = ("assm_gym/ShortArm-Trifolium-v0", "assm_gym/LongArm-Spiral-v0")
+TRUNK = ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-SphericalRandom-v0",
+         "assm_gym/Trunk-SphericalRandomFast-v0", "assm_gym/Trunk-Pacman-v0",
+         "assm_gym/Trunk-PacmanObstacles-v0")
 
 ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
-    "zero-input": (lambda env_id: ZeroInput(), TRACKS),
-    "quasi-static-pd": (lambda env_id: QuasiStaticPD(), TRACKS),
+    "zero-input": (lambda env_id: ZeroInput(), PENDULUM + ARMS + TRUNK),
+    # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
+    "quasi-static-pd": (lambda env_id: QuasiStaticPD(), PENDULUM + ARMS),
 }
 
-# env id -> the controller whose ISE is the denominator of the relative ISE.
-REFERENCE: dict[str, str] = {env_id: "quasi-static-pd" for env_id in TRACKS}
+REFERENCE: dict[str, str] = {**{e: "quasi-static-pd" for e in PENDULUM + ARMS},
+                             **{e: "zero-input" for e in TRUNK}}
 
 
 def make_controller(name: str, env_id: str) -> Controller:

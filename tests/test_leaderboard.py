@@ -7,7 +7,8 @@ from leaderboard.cli import main
 
 
 def test_leaderboard_writes_files(tmp_path, capsys):
-    assert main(["--out", str(tmp_path), "--seeds", "0"]) == 0
+    assert main(["--out", str(tmp_path), "--seeds", "0",
+                 "--envs", "DoublePendulum-Track-v0", "ShortArm-Trifolium-v0"]) == 0
     md = (tmp_path / "leaderboard.md").read_text()
     rows = list(csv.DictReader((tmp_path / "leaderboard.csv").open()))
     assert {r["controller"] for r in rows} >= {"quasi-static-pd", "zero-input"}
