@@ -93,6 +93,7 @@ def plot_paths(results) -> bytes:
     import matplotlib
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
 
     envs = list(dict.fromkeys(r.env_id for r in results))
     fig = Figure(figsize=(9, 3.6 * len(envs)), dpi=100)
@@ -107,6 +108,8 @@ def plot_paths(results) -> bytes:
         _, g = rs[0].task.samples(2001)
         for ax, (i, j) in zip(row, views):
             ax.plot(g[:, i], g[:, j], "k--", lw=1, label="target")
+            for s in rs[0].task.obstacles:
+                ax.add_patch(Circle((s.center[i], s.center[j]), s.radius, color="r", alpha=0.3))
             for name, r in first.items():
                 ax.plot(r.tips[:, i], r.tips[:, j], lw=1.2, label=name)
             ax.set_title(f"{env_id.split('/')[-1]}  ({'xyz'[i]}-{'xyz'[j]})" if w == 3
