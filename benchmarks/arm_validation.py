@@ -47,7 +47,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from assm_gym.robots.arm import LongArm, ShortArm, _static_sweep  # noqa: E402
+from assm_gym.robots.arm import LongArm, ShortArm, _static_sweep, free_vibration  # noqa: E402
 from assm_gym.tasks.tracks import PerlinCap, Spiral, Trifolium  # noqa: E402
 
 FIGURES = Path(__file__).resolve().parent / "figures"
@@ -70,20 +70,6 @@ def aligned(arm, magnitude=None) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------ 1. frequency
-def free_vibration(cls, n_elem: int, periods: float = 6.0):
-    damped = cls(n_elem=n_elem)
-    u = aligned(damped, 0.05 * damped.torque_limit / damped.n_points)
-    arm = cls(n_elem=n_elem, damping=False)
-    arm.state = damped.equilibrium(u)
-    n = int(periods / arm.spec.euler_bernoulli_frequency() / arm.dt)
-    tips = np.empty((n + 1, 3))
-    tips[0] = arm.tip()
-    for k in range(n):
-        arm.step(np.zeros(arm.n_u))
-        tips[k + 1] = arm.tip()
-    return np.arange(n + 1) * arm.dt, tips, arm.substep_dt
-
-
 def zero_crossing_frequency(t, x) -> float:
     i = np.nonzero(np.sign(x[:-1]) * np.sign(x[1:]) < 0)[0]
     tc = t[i] - x[i] * (t[i + 1] - t[i]) / (x[i + 1] - x[i])
@@ -96,7 +82,8 @@ def section_frequency(series):
     for cls in (ShortArm, LongArm):
         f_eb = cls.spec.euler_bernoulli_frequency()
         for n_elem in (20, 50):
-            t, tips, h = free_vibration(cls, n_elem)
+            t, tips = free_vibration(cls, n_elem, periods=6.0)
+            h = cls(n_elem=n_elem).substep_dt
             f = zero_crossing_frequency(t, tips[:, 0])
             err = f / f_eb - 1
             print(f"{cls.name:10s} {n_elem:6d} {h:10.3e} {f:8.4f} {f_eb:8.4f} {100 * err:+6.2f}%"

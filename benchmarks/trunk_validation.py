@@ -66,25 +66,8 @@ def pair(vals):
 
 
 def cylinder_ratio(n_rings, ds, E=450.0, nu=0.45, radius=10.0):
-    from scipy.sparse.linalg import spsolve
-    from assm_gym.robots.trunk import Trunk
-    from assm_gym.robots.trunk.mesh import build_mesh
-    m = build_mesh(ds=ds, n_rings=n_rings, notched=False, r_base=radius, r_tip=radius)
-    r = Trunk(mesh=m, gravity=0.0, nu=nu, E=E)
-    tip_layer = m.layer_nodes(len(m.layer_s) - 1)
-    f = np.zeros((m.n_nodes, 3))
-    f[tip_layer, 0] = 1.0 / len(tip_layer)
-    dx = spsolve(r.warped_stiffness().tocsc(), f[r.n_fixed:].ravel()).reshape(-1, 3)
-    delta = dx[r.tip_node - r.n_fixed, 0]
-    P = m.nodes[m.outer_ring(0)][:, :2]
-    xs, ys = P[:, 0], P[:, 1]
-    xn, yn = np.roll(xs, -1), np.roll(ys, -1)
-    cr = xs * yn - xn * ys
-    A, Iy = cr.sum() / 2, (cr * (xs ** 2 + xs * xn + xn ** 2)).sum() / 12
-    L = m.layer_s[-1] - m.layer_s[m.n_fixed // m.nodes_per_layer - 1]
-    G, kappa = E / (2 * (1 + nu)), 6 * (1 + nu) / (7 + 6 * nu)
-    eb = L ** 3 / (3 * E * Iy) + L / (kappa * G * A)
-    return eb / delta, m.n_nodes
+    from assm_gym.robots.trunk.beam_check import cylinder_beam_ratio
+    return cylinder_beam_ratio(n_rings, ds, E=E, nu=nu, radius=radius)
 
 
 def main() -> None:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from assm_gym.robots import ROBOTS, SimulationDiverged, make_robot
-from assm_gym.robots.arm import LongArm, ShortArm
+from assm_gym.robots.arm import LongArm, ShortArm, free_vibration
 
 ARMS = ["short_arm", "long_arm"]
 
@@ -254,20 +254,8 @@ def test_static_state_unique_and_stable_short_arm():
 
 # --------------------------------------------------------------------------- dynamics
 def _free_vibration(cls, n_elem, periods=4.2):
-    """Tip series [m] of the undamped arm released from a small static bend (equal
-    binormal couples at every point: the tip-force-like shape, close to mode 1)."""
-    damped = cls(n_elem=n_elem)
-    u = np.zeros(damped.n_u)
-    u[1::2] = 0.05 * damped.torque_limit / damped.n_points
-    arm = cls(n_elem=n_elem, damping=False)
-    arm.state = damped.equilibrium(u)
-    n = int(periods / arm.spec.euler_bernoulli_frequency() / arm.dt)
-    tips = np.empty((n + 1, 3))
-    tips[0] = arm.tip()
-    for k in range(n):
-        arm.step(np.zeros(arm.n_u))
-        tips[k + 1] = arm.tip()
-    return tips, arm.dt
+    t, tips = free_vibration(cls, n_elem, periods)
+    return tips, t[1] - t[0]
 
 
 @pytest.mark.parametrize("cls, n_elem", [(ShortArm, 20), (LongArm, 30)])

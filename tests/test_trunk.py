@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.sparse.linalg import spsolve
 
 from assm_gym.robots import SimulationDiverged, make_robot
 from assm_gym.robots.trunk import Trunk
+from assm_gym.robots.trunk.beam_check import cylinder_beam_ratio
 from assm_gym.robots.trunk.cables import cable_points_reference
 from assm_gym.robots.trunk.mesh import (build_mesh, neck_radii, notch_centres,
                                         profile_radius, tet_quality)
@@ -291,23 +291,7 @@ def test_skeleton(trunk):
 
 
 def _cylinder_ratio(n_rings, ds, nu=0.45, E=450.0, radius=10.0, volumetric="prism"):
-    """Euler-Bernoulli (+ Timoshenko shear) over FE tip deflection of a clamped
-    notch-free cylinder under a small tip force."""
-    m = build_mesh(ds=ds, n_rings=n_rings, notched=False, r_base=radius, r_tip=radius)
-    r = Trunk(mesh=m, gravity=0.0, nu=nu, E=E, volumetric=volumetric)
-    tip_layer = m.layer_nodes(len(m.layer_s) - 1)
-    f = np.zeros((m.n_nodes, 3))
-    f[tip_layer, 0] = 1.0 / len(tip_layer)                    # 1 mN in all
-    dx = spsolve(r.warped_stiffness().tocsc(), f[r.n_fixed:].ravel()).reshape(-1, 3)
-    delta = dx[r.tip_node - r.n_fixed, 0]
-    P = m.nodes[m.outer_ring(0)][:, :2]
-    xs, ys = P[:, 0], P[:, 1]
-    xn, yn = np.roll(xs, -1), np.roll(ys, -1)
-    cr = xs * yn - xn * ys
-    A, Iy = cr.sum() / 2, (cr * (xs ** 2 + xs * xn + xn ** 2)).sum() / 12
-    L = m.layer_s[-1] - m.layer_s[m.n_fixed // m.nodes_per_layer - 1]
-    G, kappa = E / (2 * (1 + nu)), 6 * (1 + nu) / (7 + 6 * nu)
-    return (L ** 3 / (3 * E * Iy) + L / (kappa * G * A)) / delta
+    return cylinder_beam_ratio(n_rings, ds, E=E, nu=nu, radius=radius, volumetric=volumetric)[0]
 
 
 def test_cylinder_converges_toward_euler_bernoulli():

@@ -683,3 +683,25 @@ class LongArm(ElasticArm):
     spec = LONG_ARM
     name = "long_arm"
     length_scale = LONG_ARM.length
+
+
+def free_vibration(cls: type[ElasticArm], n_elem: int, periods: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and tips [m] of the undamped arm released from a small static bend.
+
+    The bend is the damped arm's equilibrium under equal binormal couples of 5% of
+    the bound split over the points (the tip-force-like shape, close to mode 1); the
+    series covers ``periods`` Euler-Bernoulli periods. Used to check the first bending
+    frequency against beam theory.
+    """
+    damped = cls(n_elem=n_elem)
+    u = np.zeros(damped.n_u)
+    u[1::2] = 0.05 * damped.torque_limit / damped.n_points
+    arm = cls(n_elem=n_elem, damping=False)
+    arm.state = damped.equilibrium(u)
+    n = int(periods / arm.spec.euler_bernoulli_frequency() / arm.dt)
+    tips = np.empty((n + 1, 3))
+    tips[0] = arm.tip()
+    for k in range(n):
+        arm.step(np.zeros(arm.n_u))
+        tips[k + 1] = arm.tip()
+    return np.arange(n + 1) * arm.dt, tips
