@@ -19,7 +19,7 @@ test-decay NMTE, the learned origin spectrum against the simulator's linearisati
 open-loop maps on a fresh random response, the fit time. A robot that is not in ROBOTS
 or has no shipped model is reported as missing with ``nan``.
 
-    python benchmarks/learning_accuracy.py [--out benchmarks/figures] [--quick]
+    python benchmarks/learning_accuracy.py [--out benchmarks/figures] [--quick] [--only trunk]
 """
 from __future__ import annotations
 
@@ -171,6 +171,11 @@ def arm(robot: str, prefix: str, key: str, out: Path, quick: bool) -> dict:
     return res
 
 
+# trunk open-loop test runs at the paper's two mean tip speeds (~125 and ~265 mm/s):
+# name -> (c [mN], knot spacing [s]) of u = c + u_d, |u_d| <= c
+TRUNK_SPEEDS = {"slow": (133.0, 0.3), "fast": (175.0, 0.1)}
+
+
 def trunk(out: Path, quick: bool) -> dict:
     """Shipped trunk models (5D, 4D): held-out test-decay NMTE, learned vs simulator
     spectrum, open-loop maps on a fresh random response, fit time."""
@@ -190,33 +195,56 @@ def trunk(out: Path, quick: bool) -> dict:
         lam = np.sort_complex(np.linalg.eigvals(mm.R0_[:, :mm.dim]))
         print(f"   learned {name} origin spectrum: " + ", ".join(f"{z:.3f}" for z in lam))
     try:
-        pair = rb.linear_spectrum(k=4, sigma=11j)
-        real = rb.linear_spectrum(k=2, sigma=-19.5)
-        print("   simulator spectrum (linearised at rest): near 11i: "
-              + ", ".join(f"{z:.3f}" for z in pair) + "; near -19.5: "
+        # the two bending pairs (about -2.6 +- 11.8i and -3.2 +- 12.2i) and the slowest real
+        # modes (about -10/s); each shift-invert solve takes about a minute
+        pair = rb.linear_spectrum(k=4, sigma=12j)
+        real = rb.linear_spectrum(k=2, sigma=-8.0)
+        print("   simulator spectrum (linearised at rest): near 12i: "
+              + ", ".join(f"{z:.3f}" for z in pair) + "; near -8: "
               + ", ".join(f"{z:.3f}" for z in real))
-        lam = np.linalg.eigvals(m.R0_[:, :m.dim])
-        top = lam[lam.imag > 0]
-        ref = pair[pair.imag > 0]
-        err = [float(np.min(np.abs(ref - z)) / np.abs(z)) for z in top]
-        res["trunk5d_pair_rel_err"] = max(err) if err else float("nan")
-        print(f"   learned 5D pair vs simulator: relative distance {res['trunk5d_pair_rel_err']:.3f}")
+        for name, mm in (("5D", m), ("4D", m4)):
+            lam = np.linalg.eigvals(mm.R0_[:, :mm.dim])
+            top = lam[lam.imag > 0]
+            ref = pair[pair.imag > 0]
+            err = [float(np.min(np.abs(ref - z)) / np.abs(ref[np.argmin(np.abs(ref - z))]))
+                   for z in top]
+            key = f"trunk{name.lower()}_pair_rel_err"
+            res[key] = max(err) if err else float("nan")
+            print(f"   learned {name} pair(s) vs simulator: relative distance "
+                  + ", ".join(f"{e:.3f}" for e in err))
     except Exception as e:  # pragma: no cover
         print(f"   simulator spectrum unavailable ({e})")
-    run = controlled_test_run(rb, 3.0 if quick else 10.0, 175.0, 0.3, seed=2024,
-                              u_center=np.full(rb.n_u, 175.0))
-    speed = float(np.mean(np.linalg.norm(np.diff(run.obs[:, m.tip_index_], axis=0), axis=1)) / run.dt)
     models = dict(m5)
     models["4d_adiabatic_qpr"] = m4
-    ol = {n: open_loop_validation(mm, run, 0.05, 0.5, seed=0) for n, mm in models.items()}
-    print(f"   open-loop validation: u = 175 +- 175 mN random (knots 0.3 s), "
-          f"{run.u.shape[0] * run.dt:g} s, mean tip speed {speed:.0f} mm/s, 0.05 s windows")
-    for n, r in ol.items():
-        print(f"     {n:17s} NMTE mean {r.mean:6.3f}%  {r.mean_ms:6.2f} ms/prediction")
-        res[f"trunk_openloop_{n}"] = r.mean
-    png = plot_nmte_maps(ol, out / "trunk_open_loop_maps.png", units="[mm]",
-                         title="trunk: open-loop NMTE per start point (0.05 s)")
-    print(f"   wrote {png}")
+    models["4d_adiabatic_midw"] = load_pretrained("trunk_4d", "adiabatic", "midw")
+    models["4d_zeroth"] = load_pretrained("trunk_4d", "zeroth")
+    # the paper's two speeds: random cable tensions u = c + u_d, |u_d| <= c (so 0..2c),
+    # from the static state at c; the tip stays within about |x|, |y| <= 40 mm
+    for tag, (c, knot) in TRUNK_SPEEDS.items():
+        run = controlled_test_run(rb, 3.0 if quick else 10.0, c, knot, seed=2024,
+                                  u_center=np.full(rb.n_u, c))
+        tip = run.obs[:, m.tip_index_]
+        speed = float(np.mean(np.linalg.norm(np.diff(tip, axis=0), axis=1)) / run.dt)
+        res[f"trunk_speed_{tag}"] = speed
+        ol = {n: open_loop_validation(mm, run, 0.05, 0.5, seed=0) for n, mm in models.items()}
+        print(f"   open-loop validation ({tag}): u = {c:g} +- {c:g} mN random (knots {knot:g} s), "
+              f"{run.u.shape[0] * run.dt:g} s, mean tip speed {speed:.0f} mm/s, tip within "
+              f"|x| <= {np.abs(tip[:, 0]).max():.0f}, |y| <= {np.abs(tip[:, 1]).max():.0f}, "
+              f"z in [{tip[:, 2].min():.0f}, {tip[:, 2].max():.0f}] mm, 0.05 s windows")
+        r0 = ol["zeroth"]
+        dist = np.linalg.norm(r0.z0, axis=1)
+        far = dist > np.median(dist)
+        for n, r in ol.items():
+            res[f"trunk_openloop_{tag}_{n}"] = r.mean
+            res[f"trunk_openloop_far_{tag}_{n}"] = float(np.mean(r.nmte[far]))
+            print(f"     {n:17s} NMTE mean {r.mean:6.3f}%  far half {np.mean(r.nmte[far]):6.3f}%"
+                  f"  {r.mean_ms:6.2f} ms/prediction")
+        res[f"trunk5d_beats_zeroth_far_{tag}"] = int(
+            res[f"trunk_openloop_far_{tag}_adiabatic_qpr"] < res[f"trunk_openloop_far_{tag}_zeroth"]
+            and res[f"trunk_openloop_far_{tag}_adiabatic_midw"] < res[f"trunk_openloop_far_{tag}_zeroth"])
+        png = plot_nmte_maps(ol, out / f"trunk_open_loop_maps_{tag}.png", units="[mm]",
+                             title=f"trunk ({speed:.0f} mm/s): open-loop NMTE per start point (0.05 s)")
+        print(f"   wrote {png}")
     data_file = ROOT / "data" / "trunk_s0.npz"
     if data_file.is_file():
         data = load_dataset(data_file)
@@ -230,12 +258,14 @@ def trunk(out: Path, quick: bool) -> dict:
     return res
 
 
-def soft_robots(out: Path, quick: bool) -> dict:
+def soft_robots(out: Path, quick: bool, only=None) -> dict:
     res = {"trunk5d_nmte": float("nan"), "short_arm_nmte": float("nan"),
            "long_arm_nmte": float("nan"), "trunk5d_fit_s": float("nan")}
     for robot, key, prefix in [("trunk", "trunk5d_nmte", "trunk_5d"),
                                ("short_arm", "short_arm_nmte", "short_arm_4d"),
                                ("long_arm", "long_arm_nmte", "long_arm_4d")]:
+        if only is not None and robot not in only:
+            continue
         if robot not in ROBOTS:
             print(f"== {robot}: not in assm_gym.robots.ROBOTS yet; no model, {key}=nan")
             continue
@@ -254,11 +284,15 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (a smoke test)")
     ap.add_argument("-j", "--jobs", type=int, default=2)
     ap.add_argument("--skip-pendulum", action="store_true", help="only the soft robots")
+    ap.add_argument("--only", default=None, help="comma list of pendulum, trunk, short_arm, "
+                    "long_arm (default: all)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    res = {} if a.skip_pendulum else pendulum(out, a.quick, a.jobs)
-    res.update(soft_robots(out, a.quick))
+    only = None if a.only is None else {w.strip() for w in a.only.split(",") if w.strip()}
+    skip_p = a.skip_pendulum or (only is not None and "pendulum" not in only)
+    res = {} if skip_p else pendulum(out, a.quick, a.jobs)
+    res.update(soft_robots(out, a.quick, only))
     print()
     for k in ["pendulum_nmte", "pendulum_nmte_20s", "pendulum_fit_s",
               "pendulum_assm_beats_zeroth_d0", "pendulum_assm_beats_zeroth_d1.2",
@@ -267,7 +301,7 @@ def main(argv=None) -> int:
         print(f"{k}={res.get(k, float('nan')):.4g}")
     for k in sorted(res):
         if k.startswith(("pendulum_adiabatic_", "pendulum_openloop", "short_arm_", "long_arm_",
-                         "trunk_", "trunk4d", "trunk5d_pair")) \
+                         "trunk_", "trunk4d", "trunk5d_pair", "trunk5d_beats")) \
                 and k not in ("short_arm_nmte", "long_arm_nmte"):
             print(f"{k}={res[k]:.4g}")
     return 0

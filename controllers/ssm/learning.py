@@ -25,10 +25,14 @@ from .models import fit_static, make_model
 # Per-robot learning defaults (methods.md): d, n_w, n_r, delay copies p, truncation, grid.
 LEARN_PRESETS: dict[str, dict] = {
     "double_pendulum": dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=2.0, grid="tip"),
-    # trunk: MIDW over the static tip (3-D), QPR over the first two reduced coordinates.
-    # The paper's n_w = 4 overfits our small data set (3 training decays of 2 s per static
-    # point, against the paper's 15 of 3 s) and a quadratic R diverges at 5 of 16 points:
-    # n_w = 2, n_r = 1 here (at rest alone n_w = 4, n_r = 2 gives 3.3%).
+    # trunk: p = 4 delays, MIDW over the static tip (3-D), QPR over the first two reduced
+    # coordinates. The paper's n_w = 4, n_r = 2 were tried again on the finalised
+    # simulator's data (25 static points x 8 training decays of 2.5 s): 5D test NMTE 3.1%
+    # and the pairs within 2%, but every 5D model with a quadratic R (n_w = 2..4) blows up
+    # in the open-loop validation (0.05 s windows), so the 5D models use n_w = 2, n_r = 1
+    # (1.2%). At d = 4, n_w = 4 overfits (5.8% mean, 4 of 25 points above 10%) and n_w = 2,
+    # n_r = 2 (1.7%) blows up with MIDW on the fast open-loop run: n_w = 2, n_r = 1 (1.2%).
+    # A linear R keeps every prediction bounded.
     "trunk": dict(dim=5, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
     "trunk4d": dict(dim=4, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
     # arms: the paper's 6D does not exist in this simulator (its axial mode is fast, so

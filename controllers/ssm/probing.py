@@ -45,10 +45,15 @@ PRESETS: dict[str, dict] = {
                             n_decays=3, n_test=1, t_decay=100.0, t_push=1.0, push=0.35,
                             t_ctrl=20.0, delta=1.0, knot_dt=0.5, t_large=100.0,
                             delta_large="auto", settle=0.0),
-    # the trunk simulates at about 0.4x real time here: 16 static points, 4 decays of 2 s
-    "trunk": dict(static="levels", n_static=16, levels=[0.0, 150.0, 350.0], n_decays=4,
-                  n_test=1, t_decay=2.0, t_push=0.3, push=0.4, t_ctrl=4.0, delta=50.0,
-                  knot_dt=0.1, t_large=20.0, delta_large=350.0, settle=0.0),
+    # trunk (finalised simulator, about 1.5x real time per core): static cable levels
+    # {0, 100, 250} mN put the static tips within about |x|, |y| <= 50 mm, z <= 10 mm
+    # (a long cable at 250 mN bends the tip about 35 mm; {0, 150, 350} reached 60-80 mm,
+    # far outside the paper's tracks, |x|, |y| <= 40 mm). 25 static points, 10 decays of
+    # 2.5 s (2 test) after a 0.3 s push of up to +-120 mN, 6 s controlled runs (+-50 mN)
+    # and a 30 s large-input run (+-250 mN): about 880 s simulated, ~6 min on 2 cores.
+    "trunk": dict(static="levels", n_static=25, levels=[0.0, 100.0, 250.0], n_decays=10,
+                  n_test=2, t_decay=2.5, t_push=0.3, push=0.3, t_ctrl=6.0, delta=50.0,
+                  knot_dt=0.1, t_large=30.0, delta_large=250.0, settle=0.0),
     "short_arm": dict(static="random", n_static=60, n_decays=8, n_test=2, t_decay=2.5,
                       t_push=0.5, push=0.3, t_ctrl=10.0, delta=1.5, knot_dt=0.2,
                       t_large=40.0, delta_large="auto", settle=0.0),
@@ -116,7 +121,7 @@ def _get_robot(spec):
 
 def _settle(robot, u_s, settle_steps: int, x_s=None):
     robot.reset()
-    robot.state = robot.equilibrium(u_s) if x_s is None else np.asarray(x_s, dtype=float)
+    robot.state = robot.equilibrium(u_s) if x_s is None else np.array(x_s, dtype=float)  # a copy: joblib may pass a read-only memmap
     robot.time = 0.0
     for _ in range(settle_steps):
         robot.step(u_s)
@@ -204,7 +209,7 @@ def _run_jobs(spec, jobs, n_jobs, backend, progress, parts_dir, desc):
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, disable=not progress,
                unit="ep")
     with ctx:
-        gen = Parallel(n_jobs=n_jobs, return_as="generator")(
+        gen = Parallel(n_jobs=n_jobs, return_as="generator", max_nbytes=None)(  # no read-only memmaps
             delayed(_episode)(spec, jobs[i]) for i in todo)
         for i, res in zip(todo, gen):
             results[i] = res
