@@ -38,8 +38,7 @@ def atomic_write(path: Path, data: bytes) -> None:
 
 
 def _run(controller: str, env_id: str, seed: int):
-    r = run_episode(make_controller(controller, env_id), env_id, seed=seed)
-    return r
+    return run_episode(make_controller(controller, env_id), env_id, seed=seed)
 
 
 def aggregate(results) -> list[dict]:
@@ -51,7 +50,7 @@ def aggregate(results) -> list[dict]:
     for (env_id, name), rs in groups.items():
         row = {"env": env_id.split("/")[-1], "controller": name, "privileged": rs[0].privileged,
                "seeds": len(rs)}
-        for key in COLUMNS[6:] + ["ise", "normalised_ise"]:
+        for key in COLUMNS[4:]:  # the metric columns (relative_ise is added below)
             if key in rs[0].metrics:
                 row[key] = float(np.mean([r.metrics[key] for r in rs]))
         row["diverged"] = int(sum(r.diverged for r in rs))
