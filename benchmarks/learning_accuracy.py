@@ -173,7 +173,7 @@ def arm(robot: str, prefix: str, key: str, out: Path, quick: bool) -> dict:
 
 # trunk open-loop test runs at the paper's two mean tip speeds (~125 and ~265 mm/s):
 # name -> (c [mN], knot spacing [s]) of u = c + u_d, |u_d| <= c
-TRUNK_SPEEDS = {"slow": (133.0, 0.3), "fast": (175.0, 0.1)}
+TRUNK_SPEEDS = {"slow": (133.0, 0.1), "fast": (350.0, 0.1)}
 
 
 def trunk(out: Path, quick: bool) -> dict:
@@ -195,9 +195,9 @@ def trunk(out: Path, quick: bool) -> dict:
         lam = np.sort_complex(np.linalg.eigvals(mm.R0_[:, :mm.dim]))
         print(f"   learned {name} origin spectrum: " + ", ".join(f"{z:.3f}" for z in lam))
     try:
-        # the two bending pairs (about -2.6 +- 11.8i and -3.2 +- 12.2i) and the slowest real
-        # modes (about -10/s); each shift-invert solve takes about a minute
-        pair = rb.linear_spectrum(k=4, sigma=12j)
+        # the two bending pairs (about -1.8 +- 11.0i and -1.9 +- 11.1i) and the slowest real
+        # modes (about -11/s)
+        pair = rb.linear_spectrum(k=4, sigma=11j)
         real = rb.linear_spectrum(k=2, sigma=-8.0)
         print("   simulator spectrum (linearised at rest): near 12i: "
               + ", ".join(f"{z:.3f}" for z in pair) + "; near -8: "
@@ -219,7 +219,7 @@ def trunk(out: Path, quick: bool) -> dict:
     models["4d_adiabatic_midw"] = load_pretrained("trunk_4d", "adiabatic", "midw")
     models["4d_zeroth"] = load_pretrained("trunk_4d", "zeroth")
     # the paper's two speeds: random cable tensions u = c + u_d, |u_d| <= c (so 0..2c),
-    # from the static state at c; the tip stays within about |x|, |y| <= 40 mm
+    # from the static state at c (slow: 124 mm/s, |x|, |y| <= 25 mm; fast: 263 mm/s, 52 mm)
     for tag, (c, knot) in TRUNK_SPEEDS.items():
         run = controlled_test_run(rb, 3.0 if quick else 10.0, c, knot, seed=2024,
                                   u_center=np.full(rb.n_u, c))

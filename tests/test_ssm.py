@@ -274,6 +274,50 @@ def test_local_model_is_the_static_point_of_the_observation(pendulum_models):
     assert np.allclose(z.u_s, 0.0) and np.allclose(z.R, models["zeroth"].R0_)
 
 
+def _redundant_linear_model(forcing, interpolation, seed=0):
+    """An aSSM model built by hand for the linear system dq/dt = A q + B u with a 2-D
+    tip q = r and 4 redundant inputs: static point i holds q_i with one of many inputs,
+    B u_i = -A q_i, u_i = B^+ (-A q_i) + a random null-space part."""
+    from controllers.ssm.features import monomial_exponents
+    rng = np.random.default_rng(seed)
+    A = np.array([[-1.0, 2.0], [-3.0, -0.5]])
+    B = rng.normal(size=(2, 4))
+    null = np.linalg.svd(B)[2][2:]                        # (2, 4) rows span ker B
+    Q = rng.uniform(-1, 1, size=(12, 2))
+    U = (np.linalg.pinv(B) @ (-A @ Q.T)).T + 3 * rng.normal(size=(12, 2)) @ null
+    m = AdiabaticSSM(dim=2, n_w=1, n_r=1, interpolation=interpolation, forcing=forcing)
+    m.n_u_, m.n_obs_, m.dt_, m.tip_index_ = 4, 2, 0.01, np.array([0, 1])
+    m.exps_w_, m.exps_r_ = monomial_exponents(2, 1), monomial_exponents(2, 1)
+    m.V0_, m.W0_, m.R0_, m.B0_ = np.eye(2), np.eye(2), A, B
+    m.y_s0_, m.u_s0_ = np.zeros(2), np.zeros(4)
+    m.C_ = current_selector(2, 1, m.tip_index_)
+    m.q_nodes_ = Q
+    m.Z_nodes_ = np.concatenate([np.tile(np.eye(2).ravel(), (12, 1)),    # V
+                                 np.tile(np.eye(2).ravel(), (12, 1)),    # W
+                                 np.tile(A.ravel(), (12, 1)),            # R
+                                 np.tile(B.ravel(), (12, 1)), U, Q], axis=1)
+    m._setup()
+    return m, A, B
+
+
+@pytest.mark.parametrize("interpolation", ["midw", "qpr"])
+def test_taylor_forcing_is_exact_for_a_redundant_linear_system(interpolation):
+    """Between static points the forcing B u_s(q) must hold the observed static state q:
+    B u_s(q) = -A q. The Taylor-corrected forcing is exact for a linear system whatever
+    the interpolation weights; MIDW of u_s averages unlike (redundant) inputs."""
+    q = np.random.default_rng(1).uniform(-0.8, 0.8, size=(20, 2))
+    m, A, B = _redundant_linear_model("taylor", interpolation)
+    loc = m.local(q)
+    np.testing.assert_allclose(np.einsum("kdu,ku->kd", loc.B, loc.u_s), -q @ A.T, atol=1e-9)
+    if interpolation == "midw":     # (QPR reproduces this affine field exactly either way)
+        m, A, B = _redundant_linear_model("interpolated", interpolation)
+        loc = m.local(q)
+        bias = np.einsum("kdu,ku->kd", loc.B, loc.u_s) + q @ A.T
+        assert np.abs(bias).max() > 0.1
+    with pytest.raises(ValueError, match="forcing"):
+        AdiabaticSSM(forcing="nope")
+
+
 def test_nmte_definition():
     y = np.array([[1.0, 0.0], [0.0, 2.0], [0.0, -1.0]])
     assert nmte(y + [0.2, 0.0], y) == pytest.approx(10.0)

@@ -118,6 +118,15 @@ def test_plain_tets_tangent_and_locking(trunk):
     assert trunk.state[n] < tet.state[n]
 
 
+def test_uniform_mass_lumping(trunk):
+    # the reference scene's UniformMass: 42 g shared equally by every node
+    assert np.allclose(trunk.m_node, 0.042 / trunk.n_nodes)
+    vol = Trunk(lumping="volume").m_node
+    assert vol.sum() == pytest.approx(0.042) and vol.std() > 0
+    with pytest.raises(ValueError, match="lumping"):
+        Trunk(lumping="lumpy")
+
+
 def test_gravity_rest_state(trunk):
     m = trunk.mesh
     tip0 = m.nodes[m.tip_node]
@@ -139,8 +148,11 @@ def test_spectrum_bending_pair_and_gravity_stiffening(trunk):
     w, w0 = np.abs(ev.imag), np.abs(ev0.imag)
     assert np.all(ev.real < 0) and np.all(ev0.real < 0)     # damped
     assert abs(w[0] - w[1]) < 0.05 * w.mean()                # nearly resonant pair
-    assert 0.75 * 10.7 < w.mean() < 1.25 * 10.7              # near the paper's 10.9
-    assert w.mean() > 1.3 * w0.mean()                         # gravity stiffening
+    # issue 3's targets: within 15% of 10.5-10.9 rad/s, real part within 30% of -1.5
+    assert 0.85 * 10.5 < w.mean() < 1.15 * 10.9
+    assert -1.3 * 1.5 < ev.real.mean() < -0.7 * 1.5
+    assert 3.5 < w0.mean() < 7.0                              # near 5 rad/s without gravity
+    assert w.mean() > 1.5 * w0.mean()                         # gravity stiffening
     # the real part is the Rayleigh term on K_w: -(a + b |lambda_0|^2) / 2
     lam0 = np.abs(ev0).mean()
     assert ev.real.mean() == pytest.approx(-(0.1 + 0.1 * lam0 ** 2) / 2, rel=0.2)

@@ -35,8 +35,11 @@ LEARN_PRESETS: dict[str, dict] = {
     # A linear R keeps every prediction bounded.
     "trunk": dict(dim=5, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
     "trunk4d": dict(dim=4, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
-    # arms: the paper's 6D does not exist in this simulator (its axial mode is fast, so
-    # d = 6 picks up spurious unstable directions); the slow SSM is the 4D bending pair
+    # arms: d = 4 (the bending pairs). The paper's 6D fails here: the third slow mode
+    # (axial, the slowest-decaying one) sits at 25.0 Hz = the Nyquist frequency of the
+    # short arm's 0.02 s sampling and moves the long arm's tip by ~1e-4 of the bending,
+    # so SVD directions 5-6 are aliased / nonlinear junk and 6D fits diverge (evidence:
+    # benchmarks/arm_6d_diagnosis.py, pretrained/README.md)
     "short_arm": dict(dim=4, n_w=2, n_r=2, n_copies=5, t_trunc=0.2, grid="tip"),
     # the long arm is slow (0.22 Hz): delays tau = 5 dt = 0.1 s so the delay vector spans 0.4 s
     "long_arm": dict(dim=4, n_w=2, n_r=2, n_copies=5, stride=5, t_trunc=0.5, grid="tip"),
@@ -90,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "alignment: one chart V_0 (global, default) or Procrustes onto V_0")
     ap.add_argument("--grid", choices=["tip", "reduced"], help="grid coordinates q")
     ap.add_argument("--qpr-grid", choices=["tip", "reduced"], help="grid for QPR models only")
+    ap.add_argument("--forcing", choices=["taylor", "interpolated"], help="static forcing "
+                    "between static points: Taylor-corrected (default) or u_s interpolated")
     ap.add_argument("--variants", default="adiabatic,first,zeroth",
                     help="comma list of adiabatic, first, zeroth")
     ap.add_argument("--interp", default="qpr,midw", help="comma list of qpr, midw, rbf")
@@ -106,7 +111,7 @@ def main(argv=None) -> int:
         return 2
     settings = {k: getattr(a, k) for k in ("dim", "n_w", "n_r", "n_copies", "stride", "t_trunc",
                                            "t_max", "fd_order", "ridge", "alignment", "grid",
-                                           "qpr_grid")}
+                                           "qpr_grid", "forcing")}
     t0 = time.perf_counter()
     models = learn(data, [v.strip() for v in a.variants.split(",") if v.strip()],
                    [i.strip() for i in a.interp.split(",") if i.strip()], a.preset, **settings)

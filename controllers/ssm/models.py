@@ -280,6 +280,12 @@ class SSMModel:
         anchor: "grid" (with grid "tip": the static delay vector's tip entries are q
             itself, since q is by definition the static tip; the rest is interpolated)
             or "interpolated" (y_s interpolated like every other coefficient).
+        forcing: "taylor" (default) takes u_s = B(q)^+ f(q), f the interpolation of each
+            static point's forcing that holds the local static state y_s(q) under its own
+            linear dynamics, f_i = B_i u_s,i - A_i V_i^T (y_s(q) - y_s,i) (A_i the linear
+            part of R_i); "interpolated" interpolates u_s like the other coefficients
+            (methods.md), which averages unlike static inputs of a redundant robot (the
+            trunk's 8 cables hold one tip in many ways) into a biased forcing.
 
     Fitted attributes: ``V0_``, ``W0_``, ``R0_``, ``B0_``, ``y_s0_``, ``u_s0_``, ``C_``,
     ``exps_w_``, ``exps_r_``, ``q_nodes_``, ``Z_nodes_`` (flattened interpolated
@@ -293,18 +299,22 @@ class SSMModel:
                  t_trunc: float = 0.0, t_max: float | None = None, fd_order: int = 8,
                  ridge: float = 0.0, alignment: str = "global", interpolation: str = "qpr",
                  grid: str = "tip", grid_dim: int = 2, midw_k: int = 8, midw_l: float = 2.0,
-                 qpr_degree: int = 2, anchor: str = "grid", stride: int = 1) -> None:
+                 qpr_degree: int = 2, anchor: str = "grid", stride: int = 1,
+                 forcing: str = "taylor") -> None:
         self.dim, self.n_w, self.n_r, self.n_copies = dim, n_w, n_r, n_copies
         self.t_trunc, self.t_max, self.fd_order, self.ridge = t_trunc, t_max, fd_order, ridge
         self.alignment, self.interpolation, self.grid = alignment, interpolation, grid
         self.grid_dim, self.midw_k, self.midw_l, self.qpr_degree = grid_dim, midw_k, midw_l, qpr_degree
         self.anchor, self.stride = anchor, stride
+        if forcing not in ("taylor", "interpolated"):
+            raise ValueError("forcing must be 'taylor' or 'interpolated'")
+        self.forcing = forcing
 
     def get_params(self) -> dict:
         return {k: getattr(self, k) for k in (
             "dim", "n_w", "n_r", "n_copies", "t_trunc", "t_max", "fd_order", "ridge",
             "alignment", "interpolation", "grid", "grid_dim", "midw_k", "midw_l", "qpr_degree",
-            "anchor", "stride")}
+            "anchor", "stride", "forcing")}
 
     # -- learning ----------------------------------------------------------------------------
     def fit(self, data, fits: StaticFits | None = None) -> "SSMModel":
@@ -370,6 +380,20 @@ class SSMModel:
             kw = {"midw": {"k": self.midw_k, "l": self.midw_l},
                   "qpr": {"degree": self.qpr_degree}}.get(self.interpolation, {})
             self._interp = make_interpolant(self.interpolation, **kw).fit(self.q_nodes_, self.Z_nodes_)
+            if self.forcing == "taylor" and "u_s" in self._keys:
+                self._setup_taylor(make_interpolant(self.interpolation, **kw))
+
+    def _setup_taylor(self, weights) -> None:
+        """Per-node pieces of the Taylor-corrected static forcing (see :meth:`coefficients`)."""
+        N, d = self.Z_nodes_.shape[0], self.dim
+        node = {k: self.Z_nodes_[:, sl].reshape((N,) + shp) for k, (sl, shp) in self._slices.items()}
+        B = node["B"] if "B" in node else node["B1"]
+        self._t_V = node["V"] if "V" in node else np.broadcast_to(self.V0_, (N,) + self.V0_.shape)
+        R = node["R"] if "R" in node else np.broadcast_to(self.R0_, (N,) + self.R0_.shape)
+        self._t_A = R[:, :, :d]                                   # linear part of each R_i
+        self._t_f = np.einsum("ndu,nu->nd", B, node["u_s"])       # B_i u_s,i
+        self._t_y = node["y_s"]
+        self._t_weights = weights.fit(self.q_nodes_, np.eye(N))   # q -> interpolation weights
 
     def _fixed(self) -> dict:
         return {"V": self.V0_, "W": self.W0_, "R": self.R0_, "B": self.B0_, "u_s": self.u_s0_,
@@ -389,6 +413,14 @@ class SSMModel:
                 for c in range(self.n_copies):
                     ys[..., c * self.n_obs_ + self.tip_index_] = q
                 out["y_s"] = ys
+            if self.forcing == "taylor" and "u_s" in self._slices:
+                # each node's forcing that would hold the local static state y_s(q),
+                # f_i = B_i u_s,i - A_i V_i^T (y_s(q) - y_s,i), interpolated; u_s = B(q)^+ f(q).
+                # Interpolating u_s itself mixes static inputs of unlike (redundant) points.
+                dr = np.einsum("npd,...np->...nd", self._t_V, out["y_s"][..., None, :] - self._t_y)
+                f = np.einsum("...n,...nd->...d", self._t_weights(q),
+                              self._t_f - np.einsum("nde,...ne->...nd", self._t_A, dr))
+                out["u_s"] = np.einsum("...ud,...d->...u", np.linalg.pinv(out["B"]), f)
         elif self.anchor not in ("grid", "interpolated"):
             raise ValueError("anchor must be 'grid' or 'interpolated'")
         return out

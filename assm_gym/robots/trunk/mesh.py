@@ -137,7 +137,7 @@ def disk_template(n_rings=2):
     return pts[order], inv[tris], ring[order]
 
 
-def layer_positions(ds: float = 11.0, ds_flank: float = 1.75, notched: bool = True,
+def layer_positions(ds: float = 11.0, ds_flank: float = 1.15, notched: bool = True,
                     length: float = LENGTH, grading: float = 2.0) -> np.ndarray:
     """Distances below the base of the mesh layers [mm], increasing from 0.
 
@@ -241,19 +241,22 @@ class TrunkMesh:
         return int(3 * d + 2)
 
 
-def build_mesh(ds: float = 11.0, ds_flank: float = 1.75, n_rings=2,
+def build_mesh(ds: float = 11.0, ds_flank: float = 1.15, n_rings=(8,),
                notched: bool = True, length: float = LENGTH, r_base: float = R_BASE,
                r_tip: float = R_TIP, fixed_length: float = FIXED_LENGTH,
                grading: float = 2.0) -> TrunkMesh:
     """Build the layered tet mesh of the trunk.
 
-    The defaults give 53 layers of 19 nodes (1007 nodes, 3744 tets): one slab
-    between notches, two per notch flank, graded toward the neck.
+    The defaults give 73 layers of 9 nodes, a centre and a ring of 8 (657 nodes,
+    1728 tets; the reference mesh has 709 and 1972): one slab between notches,
+    three per notch flank, graded toward the neck. ``n_rings=2, ds_flank=1.75``
+    (1007 nodes, 3744 tets) is finer across the section and about 2x slower.
 
     Args:
         ds: largest slab thickness between notches [mm].
         ds_flank: largest slab thickness on a notch flank [mm].
-        n_rings: the cross-section template (:func:`ring_sizes`; 2: 19 nodes).
+        n_rings: the cross-section template (:func:`ring_sizes`; (8,): 9 nodes,
+            2: 19 nodes).
         grading: refinement of the flank layers toward the neck (1: uniform).
         notched: False gives the plain cone (or cylinder, r_base = r_tip).
         length, r_base, r_tip: the cone [mm].

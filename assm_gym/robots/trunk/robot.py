@@ -7,7 +7,7 @@ cable tensions in mN, 0 <= u_i <= 800.
 Dynamics: M x'' = f(x) + f_g + B(x) u - C x', with f the corotational elastic force
 (by default with its volumetric part averaged over the three tets of each mesh
 prism, a B-bar that relieves volumetric locking; ``volumetric="tet"`` for plain
-linear tets), M the lumped mass (42 g in all, by volume), f_g gravity, C = a M + b K_w Rayleigh
+linear tets), M the lumped mass (42 g in all, the same at every node), f_g gravity, C = a M + b K_w Rayleigh
 damping (a = b = 0.1) on the warped stiffness K_w = R K0 R^T. One linearised implicit
 Euler step per dt (the reference model's semantics):
 
@@ -48,10 +48,16 @@ class Trunk(Robot):
 
     Args:
         ds, ds_flank, grading, n_rings: mesh resolution (:func:`.mesh.build_mesh`);
-            the default mesh has 1007 nodes (53 layers of 19) and 3744 tets: one
-            slab between notches, two per notch flank, graded toward the neck.
+            the default mesh has 657 nodes (73 layers of a centre and a ring of 8)
+            and 1728 tets, near the reference's 709 nodes: one slab between
+            notches, three per notch flank, graded toward the neck.
         E: Young's modulus [kPa]; nu: Poisson ratio.
-        mass: total mass [kg], lumped at the nodes by volume.
+        mass: total mass [kg], lumped at the nodes.
+        lumping: ``"uniform"`` (default) gives every node mass / N, as the reference
+            SOFA scene's UniformMass does; ``"volume"`` gives each node its tets'
+            share rho V / 4. The uniform lumping puts more mass low on the tapered
+            trunk, which softens the bending pair and its damping to the
+            reference's (about -1.9 +- 11.1i; by volume about -3.8 +- 12.6i).
         rayleigh: (a [1/s], b [s]) of C = a M + b K_w.
         gravity: gravitational acceleration along -z [mm/s^2] (0 for none).
         dt: step [s].
@@ -60,9 +66,8 @@ class Trunk(Robot):
         volumetric: ``"prism"`` (default) averages the volumetric strain over
             each prism of three tets (a B-bar), which relieves most of the
             volumetric locking that nu = 0.45 causes in this structured mesh;
-            ``"tet"`` evaluates it per tet, as plain linear tets do (stiffer, and
-            about 1.6x faster: the band is one layer of nodes, 59 DOFs, against
-            74).
+            ``"tet"`` evaluates it per tet, as plain linear tets do (stiffer and
+            faster: the band is one layer of nodes).
     """
 
     name = "trunk"
@@ -72,12 +77,13 @@ class Trunk(Robot):
     input_units = "mN"
     length_scale = 195.0
 
-    def __init__(self, ds: float = 11.0, ds_flank: float = 1.75, grading: float = 2.0,
-                 n_rings: int = 2,
+    def __init__(self, ds: float = 11.0, ds_flank: float = 1.15, grading: float = 2.0,
+                 n_rings: int | tuple = (8,),
                  E: float = 450.0, nu: float = 0.45, mass: float = 0.042,
                  rayleigh: tuple[float, float] = (0.1, 0.1), gravity: float = 9810.0,
                  dt: float = 0.01, polar_iters: int = 2,
-                 mesh: TrunkMesh | None = None, volumetric: str = "prism") -> None:
+                 mesh: TrunkMesh | None = None, volumetric: str = "prism",
+                 lumping: str = "uniform") -> None:
         super().__init__()
         if dt <= 0 or E <= 0 or not 0 <= nu < 0.5 or mass <= 0 or polar_iters < 1:
             raise ValueError("need dt > 0, E > 0, 0 <= nu < 0.5, mass > 0, polar_iters >= 1")
@@ -101,6 +107,9 @@ class Trunk(Robot):
             raise ValueError("volumetric is 'tet' or 'prism'")
         self.volumetric = volumetric
         self.params["volumetric"] = volumetric
+        if lumping not in ("volume", "uniform"):
+            raise ValueError("lumping is 'volume' or 'uniform'")
+        self.params["lumping"] = lumping
         self._lam_t = self.lam if volumetric == "tet" else 0.0
         self.alpha, self.beta = map(float, rayleigh)
         self.polar_iters = int(polar_iters)
@@ -112,10 +121,12 @@ class Trunk(Robot):
         self.tets = np.ascontiguousarray(m.tets[active])
         self.g, self.vol = fem.reference_gradients(m.nodes, self.tets)
         vol_all = fem.reference_gradients(m.nodes, m.tets)[1]
-        # lumped mass: each tet's share rho V / 4 to its nodes (total = mass)
-        rho = mass / vol_all.sum()
-        self.m_node = np.zeros(m.n_nodes)
-        np.add.at(self.m_node, m.tets.ravel(), np.repeat(rho * vol_all / 4.0, 4))
+        if lumping == "uniform":
+            self.m_node = np.full(m.n_nodes, mass / m.n_nodes)
+        else:
+            rho = mass / vol_all.sum()
+            self.m_node = np.zeros(m.n_nodes)
+            np.add.at(self.m_node, m.tets.ravel(), np.repeat(rho * vol_all / 4.0, 4))
         self.f_grav = np.zeros((m.n_nodes, 3))
         self.f_grav[:, 2] = -gravity * self.m_node
         self.cables = Cables(m.nodes, m.tets)
