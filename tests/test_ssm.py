@@ -334,3 +334,31 @@ def test_command_lines_have_help(capsys):
         assert e.value.code == 0
     out = capsys.readouterr().out
     assert "assm-probe" in out and "assm-learn" in out
+
+
+def test_every_shipped_model_loads_and_holds_its_rest_state():
+    """The committed pretrained files: each loads, names a known robot, comes from one
+    data set per recipe, and its model keeps the rest state under zero input and stays
+    finite under a bounded random input for 0.5 s."""
+    from assm_gym.robots import ROBOTS
+    from controllers.ssm.pretrained import HERE, RECIPES, available
+    names = available()
+    assert len(names) == 5 * sum(len(r) for r in RECIPES.values())
+    rng = np.random.default_rng(0)
+    hashes: dict = {}
+    for name in names:
+        m = load_model(HERE / f"{name}.npz")
+        assert m.robot_ in ROBOTS and m.forcing == "taylor"
+        hashes.setdefault(name.rsplit("_", 2)[0] if "zeroth" not in name
+                          else name.rsplit("_", 1)[0], set()).add(m.data_hash_)
+        y0 = m.y_s0_
+        n = int(round(0.5 / m.dt_))
+        rest = m.simulate(y0, np.tile(m.u_s0_, (n, 1))).z
+        # QPR regresses (does not interpolate) the coefficients: a small bias at the origin
+        ys = m.Z_nodes_[:, m._slices["y_s"][0]] if "y_s" in m._slices else y0[None]
+        span = max(np.abs(m.C_ @ (ys - y0).T).max(), 1e-12)     # the static tips' reach
+        drift = np.abs(rest - rest[0]).max()
+        assert drift < (0.02 * span if "qpr" in name else 1e-9 * span), (name, drift, span)
+        U = m.u_low_ + (m.u_high_ - m.u_low_) * rng.uniform(0.3, 0.7, size=(n, m.n_u_))
+        assert np.all(np.isfinite(m.simulate(y0, U).z)), name
+    assert all(len(h) == 1 for h in hashes.values()), hashes

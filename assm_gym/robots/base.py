@@ -120,7 +120,29 @@ class Robot(ABC):
         z = np.asarray(z, dtype=float)
         u0 = np.clip(np.zeros(self.n_u) if u0 is None else np.asarray(u0, float),
                      self.u_low, self.u_high)
-        sol = least_squares(lambda u: self.static_tip(u) - z, u0,
+        # forward differences with an absolute step of 1e-3 of each input's range (scipy's
+        # relative default is below the static solver's tolerance near u = 0), stepping
+        # inward at the upper bound
+        h = 1e-3 * (self.u_high - self.u_low)
+        far = 1e3 * self.length_scale
+
+        def tip(u):
+            try:
+                return self.static_tip(u)
+            except RuntimeError:     # SimulationDiverged or a failed static solve: far away
+                return np.full(z.shape, far)
+
+        def jac(u):
+            f0 = tip(u)
+            J = np.empty((f0.size, self.n_u))
+            for i in range(self.n_u):
+                du = h[i] if u[i] + h[i] <= self.u_high[i] else -h[i]
+                e = u.copy()
+                e[i] += du
+                J[:, i] = (tip(e) - f0) / du
+            return J
+
+        sol = least_squares(lambda u: tip(u) - z, u0, jac=jac,
                             bounds=(self.u_low, self.u_high), xtol=1e-10)
         return sol.x
 

@@ -26,13 +26,10 @@ from .models import fit_static, make_model
 LEARN_PRESETS: dict[str, dict] = {
     "double_pendulum": dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=2.0, grid="tip"),
     # trunk: p = 4 delays, MIDW over the static tip (3-D), QPR over the first two reduced
-    # coordinates. The paper's n_w = 4, n_r = 2 were tried again on the finalised
-    # simulator's data (25 static points x 8 training decays of 2.5 s): 5D test NMTE 3.1%
-    # and the pairs within 2%, but every 5D model with a quadratic R (n_w = 2..4) blows up
-    # in the open-loop validation (0.05 s windows), so the 5D models use n_w = 2, n_r = 1
-    # (1.2%). At d = 4, n_w = 4 overfits (5.8% mean, 4 of 25 points above 10%) and n_w = 2,
-    # n_r = 2 (1.7%) blows up with MIDW on the fast open-loop run: n_w = 2, n_r = 1 (1.2%).
-    # A linear R keeps every prediction bounded.
+    # coordinates. The paper's n_w = 4, n_r = 2 fit the test decays (5D: 0.68%) but blow up
+    # in the open-loop validation (0.05 s windows; the fast run leaves the static points'
+    # region, where a quadratic R extrapolates), as does n_w = 2, n_r = 2 with QPR on the
+    # fast run; a linear R (n_w = 2, n_r = 1: 0.58%) keeps every prediction bounded.
     "trunk": dict(dim=5, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
     "trunk4d": dict(dim=4, n_w=2, n_r=1, n_copies=4, t_trunc=0.3, grid="tip", qpr_grid="reduced"),
     # arms: d = 4 (the bending pairs). The paper's 6D fails here: the third slow mode
@@ -41,8 +38,10 @@ LEARN_PRESETS: dict[str, dict] = {
     # so SVD directions 5-6 are aliased / nonlinear junk and 6D fits diverge (evidence:
     # benchmarks/arm_6d_diagnosis.py, pretrained/README.md)
     "short_arm": dict(dim=4, n_w=2, n_r=2, n_copies=5, t_trunc=0.2, grid="tip"),
-    # the long arm is slow (0.22 Hz): delays tau = 5 dt = 0.1 s so the delay vector spans 0.4 s
-    "long_arm": dict(dim=4, n_w=2, n_r=2, n_copies=5, stride=5, t_trunc=0.5, grid="tip"),
+    # the long arm is slow (0.22 Hz): delays tau = 5 dt = 0.1 s so the delay vector spans
+    # 0.4 s; a linear R (test NMTE 1.47% against 4.01% with n_r = 2, 30 s prediction 16-18%
+    # against 24%)
+    "long_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, stride=5, t_trunc=0.5, grid="tip"),
 }
 GENERIC = dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=0.5, grid="tip")
 STATIC_KEYS = ("dim", "n_w", "n_r", "n_copies", "t_trunc", "t_max", "fd_order", "ridge",

@@ -420,7 +420,11 @@ class SSMModel:
                 dr = np.einsum("npd,...np->...nd", self._t_V, out["y_s"][..., None, :] - self._t_y)
                 f = np.einsum("...n,...nd->...d", self._t_weights(q),
                               self._t_f - np.einsum("nde,...ne->...nd", self._t_A, dr))
-                out["u_s"] = np.einsum("...ud,...d->...u", np.linalg.pinv(out["B"]), f)
+                B = out["B"]
+                ok = np.isfinite(B).all(axis=(-2, -1)) & np.isfinite(f).all(axis=-1)
+                Binv = np.linalg.pinv(np.where(ok[..., None, None], B, 0.0))
+                u_s = np.einsum("...ud,...d->...u", Binv, np.where(ok[..., None], f, 0.0))
+                out["u_s"] = np.where(ok[..., None], u_s, np.nan)   # a diverged query stays NaN
         elif self.anchor not in ("grid", "interpolated"):
             raise ValueError("anchor must be 'grid' or 'interpolated'")
         return out
