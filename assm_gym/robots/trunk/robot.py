@@ -53,8 +53,8 @@ class Trunk(Robot):
             notches, three per notch flank, graded toward the neck.
         E: Young's modulus [kPa]; nu: Poisson ratio.
         mass: total mass [kg], lumped at the nodes.
-        lumping: ``"uniform"`` (default) gives every node mass / N, as the reference
-            SOFA scene's UniformMass does; ``"volume"`` gives each node its tets'
+        lumping: ``"uniform"`` (default) gives every node mass / N, the clamped ones
+            too, as the reference SOFA scene's UniformMass does; ``"volume"`` gives each node its tets'
             share rho V / 4. The uniform lumping puts more mass low on the tapered
             trunk, which softens the bending pair and its damping to the
             reference's (about -1.9 +- 11.1i; by volume about -3.8 +- 12.6i).
