@@ -201,6 +201,16 @@ def test_static_inputs_bend_toward_cable_and_lift(trunk):
     trunk.reset()
 
 
+def test_static_jacobian_matches_finite_differences(trunk):
+    # interior tensions, so central differences stay inside the box
+    u = np.array([300.0, 100, 60, 40, 150, 80, 70, 50])
+    J = trunk.static_jacobian(u)
+    for i in (0, 4):
+        e = np.eye(8)[i]
+        fd = (trunk.static_tip(u + e) - trunk.static_tip(u - e)) / 2
+        np.testing.assert_allclose(J[:, i], fd, rtol=1e-4, atol=1e-7)
+
+
 def test_equilibrium_unique_from_another_start(trunk):
     u = np.array([150.0, 350, 0, 0, 150, 0, 0, 0])
     a = trunk.equilibrium(u)
