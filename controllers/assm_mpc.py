@@ -1,0 +1,286 @@
+"""The aSSM model-predictive controller (seed eq. aSSM_mpc), solved by GuSTO-style SCP.
+
+At every control step the observed delay vector y picks the static point the robot is
+attributed to (the inverse chart), the local SSM-reduced model is frozen there for the
+horizon (``model.local(y)``), r0 = V^T (y - y_s), and
+
+    min  sum_{k=1..N} ||z_k - Gamma(t + k dt)||^2_Qz + ||u_k||^2_Ru
+    s.t. r_0 = r0,  r_k = A_d,k r_{k-1} + B_d,k u_k + c_d,k   (backward Euler of the
+         model linearised along the previous iterate), z_k = H_k r_k + g_k,
+         u_low <= u_k <= u_high,  ||r_k - rbar_k||_inf <= Delta + s,  s >= 0,
+
+with the trust-region slack s penalised by omega s (methods.md, "The aSSM MPC"). The
+convex subproblem is one cvxpy problem built per episode with Parameters, so a solve is
+a parameter update and a warm-started OSQP call. The first input u_1 is applied.
+"""
+from __future__ import annotations
+
+from collections import deque
+
+import cvxpy as cp
+import numpy as np
+
+from .base import Controller, EpisodeSpec
+from .ssm.models import SSMModel, ZerothOrderSSM
+
+
+def _weight_root(w, n: int, what: str) -> np.ndarray:
+    """L with L^T L = W, for a weight given as a scalar, a diagonal (n,) or a matrix (n, n)."""
+    w = np.asarray(w, float)
+    if w.ndim == 0:
+        w = np.full(n, float(w))
+    if w.ndim == 1:
+        if w.shape != (n,) or np.any(w < 0):
+            raise ValueError(f"{what} must be >= 0, a scalar or {n} diagonal entries, got {w}")
+        return np.diag(np.sqrt(w))
+    if w.shape != (n, n) or not np.allclose(w, w.T):
+        raise ValueError(f"{what} must be a symmetric ({n}, {n}) matrix, got shape {w.shape}")
+    vals, vecs = np.linalg.eigh(w)
+    if vals.min() < -1e-12 * max(1.0, vals.max()):
+        raise ValueError(f"{what} must be positive semi-definite")
+    return (vecs * np.sqrt(np.clip(vals, 0.0, None))).T
+
+
+class ASSMMPC(Controller):
+    """aSSM-reduced MPC on a fitted :class:`~controllers.ssm.models.SSMModel` (any variant:
+    the aSSM, or its first- or zeroth-order approximation).
+
+    Args:
+        model: a fitted SSM model of the robot the env runs (its ``robot_``, ``dt_``,
+            ``n_u_`` and observable size are checked at reset).
+        horizon: N, the number of control steps planned (the horizon is N dt).
+        Qz: workspace weight (scalar, diagonal (w,) or (w, w)), per workspace unit^2.
+        Ru: input weight (scalar, diagonal (n_u,) or matrix), per input unit^2; it
+            penalises the total input u, as eq. aSSM_mpc.
+        trust_region: initial infinity-norm trust region Delta on r (reduced units).
+        penalty: initial weight omega of the trust-region slack; x ``penalty_growth``
+            whenever a solution leaves the trust region, up to ``penalty_max``.
+        ratio: accept a step if the model-error ratio rho is at most this; else shrink
+            Delta by ``shrink``.
+        converge: stop the SCP when the mean step change of r is below this.
+        first_iters: SCP iterations allowed on the first solve of an episode;
+            ``iters`` on the later ones (warm-started from the shifted previous solution).
+        input_cost: "total" penalises ||u||_Ru (eq. aSSM_mpc); "static" penalises the
+            deviation ||u - u_s||_Ru from the frozen model's static input u_s (no steady
+            offset from holding a deflected static state); "target" penalises
+            ||u_k - u_s(Gamma_k)||_Ru, u_s(Gamma_k) the model's learned static input
+            whose static tip is the target (a data-driven quasi-static feedforward;
+            needs a model gridded over the static tip, ``grid="tip"``). A d-dimensional
+            SSM moves the tip only along its slow directions within a horizon (the
+            pendulum's 2D SSM along one mode shape); the feedforward carries the rest.
+        Rdu: weight of the input rate ||u_k - u_{k-1}||^2 (u_0 the last applied input);
+            0 (default, the paper) leaves it out.
+        solver: cvxpy solver name ("OSQP"; "CLARABEL" also works, without warm start).
+        solver_opts: keyword arguments of the solver.
+        name: the leaderboard name (default "assm-mpc" plus the model variant).
+    """
+
+    privileged = False
+
+    def __init__(self, model: SSMModel, horizon: int = 2, Qz=1.0, Ru=1e-3,
+                 trust_region: float = 1e4, penalty: float = 1.0, penalty_growth: float = 5.0,
+                 penalty_max: float = 1e10, ratio: float = 0.1, shrink: float = 0.5,
+                 converge: float = 1e-3, first_iters: int = 20, iters: int = 1,
+                 input_cost: str = "total", Rdu=0.0, solver: str = "OSQP", solver_opts: dict | None = None,
+                 name: str | None = None) -> None:
+        if not isinstance(model, SSMModel):
+            raise TypeError(f"ASSMMPC needs a fitted SSMModel (AdiabaticSSM, FirstOrderSSM, "
+                            f"ZerothOrderSSM), got {type(model).__name__}")
+        if not hasattr(model, "V0_"):
+            raise ValueError("ASSMMPC needs a fitted model (call fit or load_model first)")
+        if int(horizon) < 1:
+            raise ValueError(f"horizon must be >= 1 control step, got {horizon}")
+        if solver not in cp.installed_solvers():
+            raise ValueError(f"solver {solver!r} is not installed; available: {cp.installed_solvers()}")
+        self.model = model
+        self.horizon = int(horizon)
+        self.Qz, self.Ru = Qz, Ru
+        self.trust_region, self.penalty = float(trust_region), float(penalty)
+        self.penalty_growth, self.penalty_max = float(penalty_growth), float(penalty_max)
+        self.ratio, self.shrink, self.converge = float(ratio), float(shrink), float(converge)
+        self.first_iters, self.iters = int(first_iters), int(iters)
+        if input_cost not in ("total", "static", "target"):
+            raise ValueError(f"input_cost must be 'total', 'static' or 'target', got {input_cost!r}")
+        if input_cost == "target" and model.grid != "tip":
+            raise ValueError("input_cost='target' needs a model gridded over the static tip "
+                             f"(grid='tip'), this one has grid={model.grid!r}")
+        self.input_cost, self.Rdu = input_cost, Rdu
+        self.solver = solver
+        default = ({"warm_start": True, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 10000,
+                    "polishing": True} if solver == "OSQP" else {})
+        self.solver_opts = {**default, **(solver_opts or {})}
+        self.name = name or ("assm-mpc" if model.variant == "adiabatic" else f"assm-mpc-{model.variant}")
+        self.stats: dict = {}
+
+    # -- episode setup ---------------------------------------------------------------------
+    def reset(self, spec: EpisodeSpec) -> None:
+        super().reset(spec)
+        m = self.model
+        if m.robot_ != spec.robot_name:
+            raise ValueError(f"model learned on robot {m.robot_!r}, env runs {spec.robot_name!r}")
+        if not np.isclose(m.dt_, spec.dt):
+            raise ValueError(f"model sampled at dt = {m.dt_} s, env steps at {spec.dt} s")
+        if m.n_u_ != spec.n_u or len(m.tip_index_) != spec.n_w:
+            raise ValueError(f"model has {m.n_u_} inputs and a {len(m.tip_index_)}-D tip, env "
+                             f"{spec.n_u} inputs and a {spec.n_w}-D tip")
+        N, d, n_u, w = self.horizon, m.dim, spec.n_u, spec.n_w
+        self._Lq = _weight_root(self.Qz, w, "Qz")
+        Lr = _weight_root(self.Ru, n_u, "Ru")
+        lo, hi = np.asarray(spec.u_low, float), np.asarray(spec.u_high, float)
+        # inputs scaled to [-1, 1]: u = u_c + S v (conditions OSQP for mN-sized inputs)
+        self._u_c, self._S = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        S = self._S
+        # -- the convex subproblem, built once with Parameters ----------------------------
+        r = cp.Variable((N + 1, d), name="r")
+        v = cp.Variable((N, n_u), name="v")
+        s = cp.Variable(nonneg=True, name="slack")
+        # per-step blocks stacked into a few Parameters (each assignment costs cvxpy time)
+        P = {"A": cp.Parameter((N * d, d), name="A_d"), "B": cp.Parameter((N * d, n_u), name="B_d"),
+             "c": cp.Parameter((N, d), name="c_d"), "H": cp.Parameter((N * w, d), name="H"),
+             "g": cp.Parameter((N, w), name="g"),
+             "r0": cp.Parameter(d, name="r0"), "rc": cp.Parameter((N, d), name="rc"),
+             "delta": cp.Parameter(nonneg=True, name="delta"),
+             "omega": cp.Parameter(nonneg=True, name="omega"),
+             "ur": cp.Parameter((N, n_u), name="ur"), "v_prev": cp.Parameter(n_u, name="v_prev")}
+        LrS = Lr * S
+        self._Lr = Lr
+        Ldu = _weight_root(self.Rdu, n_u, "Rdu") * S
+        rate = np.any(Ldu != 0)
+        cost, cons = 0, [r[0] == P["r0"], v >= -1, v <= 1,
+                         cp.abs(r[1:] - P["rc"]) <= P["delta"] + s]
+        for k in range(N):
+            bd, bw = slice(k * d, (k + 1) * d), slice(k * w, (k + 1) * w)
+            cons.append(r[k + 1] == P["A"][bd] @ r[k] + P["B"][bd] @ v[k] + P["c"][k])
+            cost += cp.sum_squares(P["H"][bw] @ r[k + 1] + P["g"][k])
+            cost += cp.sum_squares(LrS @ v[k] + P["ur"][k])     # ur = Lr (u_c - u_ref)
+            if rate:
+                cost += cp.sum_squares(Ldu @ (v[k] - (v[k - 1] if k else P["v_prev"])))
+        cost += P["omega"] * s
+        self._prob = cp.Problem(cp.Minimize(cost), cons)
+        if not self._prob.is_dcp(dpp=True):
+            raise RuntimeError("internal: the MPC subproblem is not DPP")
+        self._r, self._v, self._s, self._P = r, v, s, P
+        self._hist: deque = deque(maxlen=m.delay_span + 1)
+        self._u_prev = None            # previous optimal inputs (N, n_u), physical units
+        self._first = True
+        self.stats = {"qp_solves": 0, "rejected": 0, "failed": 0, "iters": []}
+
+    # -- the control law -------------------------------------------------------------------
+    def _targets(self, t: float) -> np.ndarray:
+        """Gamma(t + k dt), k = 1..N (N, w)."""
+        return np.asarray(self.spec.task(t + self.spec.dt * np.arange(1, self.horizon + 1)), float)
+
+    def _rollout(self, loc, r0, U) -> np.ndarray:
+        """r along U (N, n_u) from r0 under the frozen local model (RK4), (N + 1, d)."""
+        rs = np.empty((len(U) + 1, r0.shape[0]))
+        rs[0] = r = r0
+        with np.errstate(all="ignore"):
+            for k, u in enumerate(U):
+                r = loc.step(r, u, self.spec.dt)
+                rs[k + 1] = r
+        return rs
+
+    def _solve_qp(self, loc, r0, r_ref, u_ref, gamma, delta, omega):
+        """One convex subproblem along (r_ref (N+1, d), u_ref (N, n_u)); returns
+        (r (N+1, d), u (N, n_u), J, slack, linearisation) or None if the solver failed."""
+        h, P = self.spec.dt, self._P
+        lin = loc.linearise(r_ref[1:], u_ref)       # at the end point of each step
+        Ad, Bd, cd = lin.backward_euler(h)
+        cd = cd + Bd @ self._u_c                     # u = u_c + S v
+        BdS = Bd * self._S
+        Hq = np.einsum("ij,njk->nik", self._Lq, lin.H)
+        gq = (lin.g - gamma) @ self._Lq.T
+        if not all(np.all(np.isfinite(a)) for a in (Ad, BdS, cd, Hq, gq, r0, r_ref)):
+            return None
+        P["A"].value, P["B"].value = Ad.reshape(-1, Ad.shape[-1]), BdS.reshape(-1, BdS.shape[-1])
+        P["H"].value, P["c"].value, P["g"].value = Hq.reshape(-1, Hq.shape[-1]), cd, gq
+        P["r0"].value, P["rc"].value = r0, r_ref[1:]
+        P["delta"].value, P["omega"].value = delta, omega
+        if self.input_cost == "total":
+            u_cost = np.zeros((self.horizon, len(self._u_c)))
+        elif self.input_cost == "static":
+            u_cost = np.tile(self._u_s_now, (self.horizon, 1))
+        else:
+            u_cost = self._u_target
+        P["ur"].value = (self._u_c - u_cost) @ self._Lr.T
+        P["v_prev"].value = (self._u_applied - self._u_c) / self._S
+        self.stats["qp_solves"] += 1
+        try:
+            J = self._prob.solve(solver=self.solver, **self.solver_opts)
+        except cp.SolverError:
+            return None
+        if self._prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._v.value is None:
+            return None
+        u = self._u_c + self._S * np.clip(self._v.value, -1.0, 1.0)
+        return self._r.value.copy(), u, float(J), float(self._s.value), lin
+
+    def _accuracy(self, loc, lin, r_ref, u_ref, r, u, J) -> float:
+        """GuSTO's model-error ratio rho = sum h ||f - f_lin|| / (J + sum h ||f_lin||) at the
+        new iterate, f the local model's vector field, f_lin its linearisation."""
+        h = self.spec.dt
+        f = loc.rhs(r[1:], u)
+        f_lin = (np.einsum("nij,nj->ni", lin.A, r[1:]) + np.einsum("nij,nj->ni", lin.B, u) + lin.c)
+        err = h * np.sum(np.linalg.norm(f - f_lin, axis=1))
+        approx = h * np.sum(np.linalg.norm(f_lin, axis=1))
+        return float(err / max(J + approx, 1e-300))
+
+    def act(self, obs, info):
+        spec, m, N = self.spec, self.model, self.horizon
+        y_obs = np.asarray(info["observable"], float)
+        if y_obs.shape != (m.n_obs_,):
+            raise ValueError(f"model observes {m.n_obs_} values per sample, env's observable "
+                             f"has shape {y_obs.shape}")
+        if not self._hist:
+            self._hist.extend([y_obs] * self._hist.maxlen)   # pad with the first sample
+        else:
+            self._hist.append(y_obs)
+        y = m.delay_vector(np.asarray(self._hist))
+        loc = m.local(y)
+        r0 = loc.reduce(y)
+        lo, hi = spec.u_low, spec.u_high
+        u_s = np.asarray(loc.u_s, float)
+        u_s = np.clip(u_s if np.all(np.isfinite(u_s)) else np.zeros(spec.n_u), lo, hi)
+        self._u_s_now = u_s
+        if self._u_prev is None:
+            self._u_applied = np.clip(np.zeros(spec.n_u), lo, hi)
+            u_ref = np.tile(u_s, (N, 1))
+        else:
+            u_ref = np.concatenate([self._u_prev[1:], self._u_prev[-1:]])
+        r_ref = self._rollout(loc, r0, u_ref)
+        if not np.all(np.isfinite(r_ref)):
+            r_ref = np.tile(r0, (N + 1, 1))
+        gamma = self._targets(float(info["time"]))
+        if self.input_cost == "target":
+            if isinstance(m, ZerothOrderSSM):
+                u_t = np.tile(m.u_s0_, (N, 1))
+            else:
+                u_t = np.asarray(m.coefficients(gamma)["u_s"], float)
+            ok = np.all(np.isfinite(u_t), axis=1)
+            self._u_target = np.clip(np.where(ok[:, None], u_t, u_s), lo, hi)
+        delta, omega = self.trust_region, self.penalty
+        max_iters = self.first_iters if self._first else self.iters
+        self._first = False
+        it = 0
+        while it < max_iters and omega <= self.penalty_max:
+            it += 1
+            sol = self._solve_qp(loc, r0, r_ref, u_ref, gamma, delta, omega)
+            if sol is None:
+                self.stats["failed"] += 1
+                break
+            r, u, J, slack, lin = sol
+            if np.max(np.abs(r[1:] - r_ref[1:])) - delta > 1e-6:   # left the trust region
+                omega *= self.penalty_growth
+                self.stats["rejected"] += 1
+                continue
+            if self._accuracy(loc, lin, r_ref, u_ref, r, u, J) > self.ratio:
+                delta *= self.shrink
+                self.stats["rejected"] += 1
+                continue
+            change = np.mean(np.linalg.norm(r[1:] - r_ref[1:], axis=1))
+            r_ref, u_ref = r, u
+            if change <= self.converge:
+                break
+        self.stats["iters"].append(it)
+        self._u_prev = u_ref
+        self._u_applied = np.clip(u_ref[0], lo, hi)
+        return self._u_applied.copy()

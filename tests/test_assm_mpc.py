@@ -1,0 +1,73 @@
+"""The aSSM MPC in closed loop on the double pendulum (fast: about 45 s on one core)."""
+import numpy as np
+import pytest
+
+import assm_gym  # noqa: F401
+from assm_gym.tasks import PerlinBox
+from controllers import ZeroInput, load_pretrained, run_episode
+from controllers.assm_mpc import ASSMMPC
+
+ENV = "assm_gym/DoublePendulum-Track-v0"
+# the pendulum's 2D SSM moves the tip along one mode shape within a horizon; the learned
+# static input at the target (input_cost="target") carries the other direction
+SETTINGS = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {v: load_pretrained("double_pendulum", v, "qpr") for v in ("adiabatic", "zeroth")}
+
+
+def test_tracks_pendulum_track_far_below_zero_input(models):
+    mpc = ASSMMPC(models["adiabatic"], **SETTINGS)
+    r = run_episode(mpc, ENV, seed=0)
+    zero = run_episode(ZeroInput(), ENV, seed=0)
+    assert not r.diverged and r.metrics["completed"] == pytest.approx(1.0)
+    # measured 0.038 rad^2 s (3.1% of zero input's 1.22; privileged quasi-static PD 5.4e-4)
+    assert r.metrics["ise"] < 0.05 * zero.metrics["ise"]
+    assert mpc.stats["failed"] == 0
+    assert r.controller == "assm-mpc"
+    assert np.all(r.inputs >= -10) and np.all(r.inputs <= 10)
+
+
+def test_assm_beats_zeroth_order_mpc(models):
+    task = {"task": PerlinBox(period=10.0)}
+    ise = {v: run_episode(ASSMMPC(m, **SETTINGS), ENV, seed=0, options=task).metrics["ise"]
+           for v, m in models.items()}
+    # the zeroth order has no static map (u_s = 0 everywhere): it lags the track
+    assert ise["adiabatic"] < 0.5 * ise["zeroth"]
+
+
+def test_same_seed_same_result(models):
+    task = {"task": PerlinBox(period=1.0)}
+    kw = {"feedback_noise": 0.002}
+    a = run_episode(ASSMMPC(models["adiabatic"], **SETTINGS), ENV, seed=3, options=task, env_kwargs=kw)
+    b = run_episode(ASSMMPC(models["adiabatic"], **SETTINGS), ENV, seed=3, options=task, env_kwargs=kw)
+    np.testing.assert_array_equal(a.inputs, b.inputs)
+    np.testing.assert_array_equal(a.tips, b.tips)
+
+
+def test_paper_cost_runs_and_reuses_the_problem(models):
+    """The paper's cost (||u||_Ru on the total input): one cvxpy problem per episode."""
+    mpc = ASSMMPC(models["adiabatic"], horizon=2, Qz=1.0, Ru=1e-3)
+    r = run_episode(mpc, ENV, seed=0, options={"task": PerlinBox(period=0.5)})
+    assert not r.diverged and r.inputs.shape == (50, 2)
+    prob = mpc._prob
+    mpc.act(np.zeros(14, np.float32), {"observable": np.zeros(4), "time": 0.5})
+    assert mpc._prob is prob and mpc.stats["failed"] == 0
+
+
+def test_bad_input_raises(models):
+    with pytest.raises(TypeError, match="SSMModel"):
+        ASSMMPC("double_pendulum")
+    with pytest.raises(ValueError, match="horizon"):
+        ASSMMPC(models["adiabatic"], horizon=0)
+    with pytest.raises(ValueError, match="input_cost"):
+        ASSMMPC(models["adiabatic"], input_cost="nope")
+    with pytest.raises(ValueError, match="Qz"):
+        run_episode(ASSMMPC(models["adiabatic"], Qz=[1.0, 2.0, 3.0]), ENV, seed=0)
+    with pytest.raises(ValueError, match="robot 'double_pendulum'"):
+        run_episode(ASSMMPC(models["adiabatic"]), "assm_gym/ShortArm-Trifolium-v0", seed=0)
+    arm = load_pretrained("short_arm_4d", "adiabatic", "qpr")
+    with pytest.raises(ValueError, match="robot 'short_arm'"):
+        run_episode(ASSMMPC(arm), ENV, seed=0)
