@@ -41,6 +41,163 @@ def _weight_root(w, n: int, what: str) -> np.ndarray:
     return (vecs * np.sqrt(np.clip(vals, 0.0, None))).T
 
 
+
+class _CvxpyQP:
+    """The convex subproblem as one cvxpy problem with Parameters (built once per episode)."""
+
+    def __init__(self, N, d, n_u, w, LrS, Ldu, solver, opts):
+        r = cp.Variable((N + 1, d), name="r")
+        v = cp.Variable((N, n_u), name="v")
+        s = cp.Variable(nonneg=True, name="slack")
+        # per-step blocks stacked into a few Parameters (each assignment costs cvxpy time)
+        P = {"A": cp.Parameter((N * d, d), name="A_d"), "B": cp.Parameter((N * d, n_u), name="B_d"),
+             "c": cp.Parameter((N, d), name="c_d"), "H": cp.Parameter((N * w, d), name="H"),
+             "g": cp.Parameter((N, w), name="g"),
+             "r0": cp.Parameter(d, name="r0"), "rc": cp.Parameter((N, d), name="rc"),
+             "delta": cp.Parameter(nonneg=True, name="delta"),
+             "omega": cp.Parameter(nonneg=True, name="omega"),
+             "ur": cp.Parameter((N, n_u), name="ur"), "v_prev": cp.Parameter(n_u, name="v_prev")}
+        rate = bool(np.any(Ldu != 0))
+        cost, cons = 0, [r[0] == P["r0"], v >= -1, v <= 1,
+                         cp.abs(r[1:] - P["rc"]) <= P["delta"] + s]
+        for k in range(N):
+            bd, bw = slice(k * d, (k + 1) * d), slice(k * w, (k + 1) * w)
+            cons.append(r[k + 1] == P["A"][bd] @ r[k] + P["B"][bd] @ v[k] + P["c"][k])
+            cost += cp.sum_squares(P["H"][bw] @ r[k + 1] + P["g"][k])
+            cost += cp.sum_squares(LrS @ v[k] + P["ur"][k])
+            if rate:
+                cost += cp.sum_squares(Ldu @ (v[k] - (v[k - 1] if k else P["v_prev"])))
+        cost += P["omega"] * s
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+        if not self.prob.is_dcp(dpp=True):
+            raise RuntimeError("internal: the MPC subproblem is not DPP")
+        self.r, self.v, self.s, self.P = r, v, s, P
+        self.solver, self.opts = solver, opts
+
+    def solve(self, q):
+        P = self.P
+        P["A"].value, P["B"].value = q["A"].reshape(-1, q["A"].shape[-1]), q["B"].reshape(-1, q["B"].shape[-1])
+        P["H"].value = q["H"].reshape(-1, q["H"].shape[-1])
+        for k in ("c", "g", "r0", "rc", "delta", "omega", "ur", "v_prev"):
+            P[k].value = q[k]
+        try:
+            J = self.prob.solve(solver=self.solver, **self.opts)
+        except cp.SolverError:
+            return None
+        if self.prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.v.value is None:
+            return None
+        return self.r.value.copy(), self.v.value.copy(), float(J), float(self.s.value)
+
+
+class _DirectQP:
+    """The same subproblem assembled for OSQP directly on a fixed sparsity pattern: a solve
+    is a data update (``Px``, ``Ax``, ``q``, ``l``, ``u``) and a warm-started OSQP call,
+    without cvxpy's per-solve canonicalisation (a few ms).
+
+    x = (r_1..r_N, v_1..v_N, s); cost 1/2 x^T P x + q^T x + const equal to the cvxpy one.
+    """
+
+    def __init__(self, N, d, n_u, w, LrS, Ldu, opts):
+        import osqp
+        from scipy import sparse
+        self.N, self.d, self.n_u = N, d, n_u
+        nr, nv = N * d, N * n_u
+        self.n = n = nr + nv + 1
+        self.ir = lambda k: slice(k * d, (k + 1) * d)                 # r_{k+1}
+        self.iv = lambda k: slice(nr + k * n_u, nr + (k + 1) * n_u)    # v_{k+1}
+        # constant input part of the cost: ||G v + ur||^2 + ||L (D v - e)||^2
+        G = np.kron(np.eye(N), LrS)
+        D = np.eye(nv) - np.eye(nv, k=-n_u)
+        LD = np.kron(np.eye(N), Ldu) @ D
+        self.G, self.LD, self.Ldu = G, LD, Ldu
+        Pm = np.zeros((n, n), bool)
+        for k in range(N):
+            Pm[self.ir(k), self.ir(k)] = True
+        Pm[nr:nr + nv, nr:nr + nv] = True
+        self.P_v = 2.0 * (G.T @ G + LD.T @ LD)
+        # constraints: dynamics (N d), input box (N n_u), trust region (2 N d), slack (1)
+        m = nr + nv + 2 * nr + 1
+        Am = np.zeros((m, n), bool)
+        A0 = np.zeros((m, n))
+        for k in range(N):
+            rows = slice(k * d, (k + 1) * d)
+            Am[rows, self.ir(k)] = True
+            if k:
+                Am[rows, self.ir(k - 1)] = True
+            Am[rows, self.iv(k)] = True
+        A0[nr:nr + nv, nr:nr + nv] = np.eye(nv)
+        t0, t1 = nr + nv, nr + nv + nr
+        A0[t0:t1, :nr] = np.eye(nr)
+        A0[t0:t1, -1] = -1.0                           # r - s <= rc + delta
+        A0[t1:t1 + nr, :nr] = np.eye(nr)
+        A0[t1:t1 + nr, -1] = 1.0                       # r + s >= rc - delta
+        A0[-1, -1] = 1.0                               # s >= 0
+        Am |= A0 != 0
+        self.A0, self.m = A0, m
+        self.P_idx = self._pattern(np.triu(Pm))
+        self.A_idx = self._pattern(Am)
+        self.l0 = np.concatenate([np.zeros(nr), -np.ones(nv), np.full(nr, -np.inf), np.zeros(nr), [0.0]])
+        self.u0 = np.concatenate([np.zeros(nr), np.ones(nv), np.zeros(nr), np.full(nr, np.inf), [np.inf]])
+        self.osqp, self.sparse, self.opts = osqp, sparse, opts
+        self.solver = None
+
+    def _pattern(self, mask):
+        """(rows, cols, indptr) of a boolean mask in CSC order."""
+        cols, rows = np.nonzero(mask.T)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=mask.shape[1]))])
+        return rows, cols, indptr
+
+    def _csc(self, dense, idx):
+        rows, cols, indptr = idx
+        return self.sparse.csc_matrix((dense[rows, cols], rows, indptr), shape=dense.shape)
+
+    def solve(self, q):
+        N, d, nr = self.N, self.d, self.N * self.d
+        n = self.n
+        P = np.zeros((n, n))
+        qv = np.zeros(n)
+        const = float(np.sum(q["g"] ** 2) + np.sum(q["ur"] ** 2))
+        for k in range(N):
+            H, g = q["H"][k], q["g"][k]
+            P[self.ir(k), self.ir(k)] = 2.0 * H.T @ H
+            qv[self.ir(k)] = 2.0 * H.T @ g
+        P[nr:-1, nr:-1] = self.P_v
+        e = np.zeros(self.LD.shape[0])
+        e[:self.n_u] = self.Ldu @ q["v_prev"]          # L (D v - e), e = (L v_0, 0, ...)
+        qv[nr:-1] = 2.0 * (self.G.T @ q["ur"].reshape(-1) - self.LD.T @ e)
+        const += float(e @ e)
+        qv[-1] = q["omega"]
+        A = self.A0.copy()
+        l, u = self.l0.copy(), self.u0.copy()
+        beq = q["c"].copy()
+        beq[0] += q["A"][0] @ q["r0"]
+        for k in range(N):
+            rows = slice(k * d, (k + 1) * d)
+            A[rows, self.ir(k)] = np.eye(d)
+            if k:
+                A[rows, self.ir(k - 1)] = -q["A"][k]
+            A[rows, self.iv(k)] = -q["B"][k]
+        l[:nr] = u[:nr] = beq.reshape(-1)
+        rc = q["rc"].reshape(-1)
+        t0 = nr + N * self.n_u
+        u[t0:t0 + nr] = rc + q["delta"]
+        l[t0 + nr:t0 + 2 * nr] = rc - q["delta"]
+        Ps, As = self._csc(np.triu(P), self.P_idx), self._csc(A, self.A_idx)
+        if self.solver is None:
+            self.solver = self.osqp.OSQP()
+            self.solver.setup(Ps, qv, As, l, u, verbose=False, **self.opts)
+        else:
+            self.solver.update(q=qv, l=l, u=u, Px=Ps.data, Ax=As.data)
+        if q.get("x0") is not None:
+            self.solver.warm_start(x=np.concatenate([q["x0"], [0.0]]))
+        res = self.solver.solve(raise_error=False)
+        if res.info.status_val not in (1, 2) or res.x is None or not np.all(np.isfinite(res.x)):
+            return None
+        x = res.x
+        r = np.vstack([q["r0"], x[:nr].reshape(N, d)])
+        return r, x[nr:-1].reshape(N, self.n_u), float(res.info.obj_val + const), float(max(x[-1], 0.0))
+
+
 class ASSMMPC(Controller):
     """aSSM-reduced MPC on a fitted :class:`~controllers.ssm.models.SSMModel` (any variant:
     the aSSM, or its first- or zeroth-order approximation).
@@ -70,7 +227,12 @@ class ASSMMPC(Controller):
             pendulum's 2D SSM along one mode shape); the feedforward carries the rest.
         Rdu: weight of the input rate ||u_k - u_{k-1}||^2 (u_0 the last applied input);
             0 (default, the paper) leaves it out.
-        solver: cvxpy solver name ("OSQP"; "CLARABEL" also works, without warm start).
+        solver: cvxpy solver name ("OSQP"; "CLARABEL" also works, without warm start);
+            the direct backend is OSQP only.
+        backend: "direct" (default) assembles the QP for OSQP on a fixed sparsity pattern
+            and updates its data in place; "cvxpy" builds one cvxpy problem with
+            Parameters per episode (same problem, same solutions to the solver tolerance,
+            a few ms of cvxpy work per solve).
         solver_opts: keyword arguments of the solver.
         name: the leaderboard name (default "assm-mpc" plus the model variant).
     """
@@ -81,7 +243,8 @@ class ASSMMPC(Controller):
                  trust_region: float = 1e4, penalty: float = 1.0, penalty_growth: float = 5.0,
                  penalty_max: float = 1e10, ratio: float = 0.1, shrink: float = 0.5,
                  converge: float = 1e-3, first_iters: int = 20, iters: int = 1,
-                 input_cost: str = "total", Rdu=0.0, solver: str = "OSQP", solver_opts: dict | None = None,
+                 input_cost: str = "total", Rdu=0.0, solver: str = "OSQP",
+                 backend: str = "direct", solver_opts: dict | None = None,
                  name: str | None = None) -> None:
         if not isinstance(model, SSMModel):
             raise TypeError(f"ASSMMPC needs a fitted SSMModel (AdiabaticSSM, FirstOrderSSM, "
@@ -105,9 +268,16 @@ class ASSMMPC(Controller):
             raise ValueError("input_cost='target' needs a model gridded over the static tip "
                              f"(grid='tip'), this one has grid={model.grid!r}")
         self.input_cost, self.Rdu = input_cost, Rdu
-        self.solver = solver
-        default = ({"warm_start": True, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 10000,
-                    "polishing": True} if solver == "OSQP" else {})
+        if backend not in ("direct", "cvxpy"):
+            raise ValueError(f"backend must be 'direct' or 'cvxpy', got {backend!r}")
+        if backend == "direct" and solver != "OSQP":
+            raise ValueError(f"the direct backend solves with OSQP only (got solver {solver!r}); "
+                             "use backend='cvxpy' for other solvers")
+        self.solver, self.backend = solver, backend
+        default = {}
+        if solver == "OSQP":
+            default = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 10000, "polishing": True}
+            default["warm_start" if backend == "cvxpy" else "warm_starting"] = True
         self.solver_opts = {**default, **(solver_opts or {})}
         self.name = name or ("assm-mpc" if model.variant == "adiabatic" else f"assm-mpc-{model.variant}")
         self.stats: dict = {}
@@ -130,36 +300,14 @@ class ASSMMPC(Controller):
         # inputs scaled to [-1, 1]: u = u_c + S v (conditions OSQP for mN-sized inputs)
         self._u_c, self._S = 0.5 * (lo + hi), 0.5 * (hi - lo)
         S = self._S
-        # -- the convex subproblem, built once with Parameters ----------------------------
-        r = cp.Variable((N + 1, d), name="r")
-        v = cp.Variable((N, n_u), name="v")
-        s = cp.Variable(nonneg=True, name="slack")
-        # per-step blocks stacked into a few Parameters (each assignment costs cvxpy time)
-        P = {"A": cp.Parameter((N * d, d), name="A_d"), "B": cp.Parameter((N * d, n_u), name="B_d"),
-             "c": cp.Parameter((N, d), name="c_d"), "H": cp.Parameter((N * w, d), name="H"),
-             "g": cp.Parameter((N, w), name="g"),
-             "r0": cp.Parameter(d, name="r0"), "rc": cp.Parameter((N, d), name="rc"),
-             "delta": cp.Parameter(nonneg=True, name="delta"),
-             "omega": cp.Parameter(nonneg=True, name="omega"),
-             "ur": cp.Parameter((N, n_u), name="ur"), "v_prev": cp.Parameter(n_u, name="v_prev")}
         LrS = Lr * S
         self._Lr = Lr
         Ldu = _weight_root(self.Rdu, n_u, "Rdu") * S
-        rate = np.any(Ldu != 0)
-        cost, cons = 0, [r[0] == P["r0"], v >= -1, v <= 1,
-                         cp.abs(r[1:] - P["rc"]) <= P["delta"] + s]
-        for k in range(N):
-            bd, bw = slice(k * d, (k + 1) * d), slice(k * w, (k + 1) * w)
-            cons.append(r[k + 1] == P["A"][bd] @ r[k] + P["B"][bd] @ v[k] + P["c"][k])
-            cost += cp.sum_squares(P["H"][bw] @ r[k + 1] + P["g"][k])
-            cost += cp.sum_squares(LrS @ v[k] + P["ur"][k])     # ur = Lr (u_c - u_ref)
-            if rate:
-                cost += cp.sum_squares(Ldu @ (v[k] - (v[k - 1] if k else P["v_prev"])))
-        cost += P["omega"] * s
-        self._prob = cp.Problem(cp.Minimize(cost), cons)
-        if not self._prob.is_dcp(dpp=True):
-            raise RuntimeError("internal: the MPC subproblem is not DPP")
-        self._r, self._v, self._s, self._P = r, v, s, P
+        # the convex subproblem, built once per episode
+        if self.backend == "cvxpy":
+            self._qp = _CvxpyQP(N, d, n_u, w, LrS, Ldu, self.solver, self.solver_opts)
+        else:
+            self._qp = _DirectQP(N, d, n_u, w, LrS, Ldu, self.solver_opts)
         self._hist: deque = deque(maxlen=m.delay_span + 1)
         self._u_prev = None            # previous optimal inputs (N, n_u), physical units
         self._first = True
@@ -183,7 +331,7 @@ class ASSMMPC(Controller):
     def _solve_qp(self, loc, r0, r_ref, u_ref, gamma, delta, omega):
         """One convex subproblem along (r_ref (N+1, d), u_ref (N, n_u)); returns
         (r (N+1, d), u (N, n_u), J, slack, linearisation) or None if the solver failed."""
-        h, P = self.spec.dt, self._P
+        h = self.spec.dt
         lin = loc.linearise(r_ref[1:], u_ref)       # at the end point of each step
         Ad, Bd, cd = lin.backward_euler(h)
         cd = cd + Bd @ self._u_c                     # u = u_c + S v
@@ -192,27 +340,24 @@ class ASSMMPC(Controller):
         gq = (lin.g - gamma) @ self._Lq.T
         if not all(np.all(np.isfinite(a)) for a in (Ad, BdS, cd, Hq, gq, r0, r_ref)):
             return None
-        P["A"].value, P["B"].value = Ad.reshape(-1, Ad.shape[-1]), BdS.reshape(-1, BdS.shape[-1])
-        P["H"].value, P["c"].value, P["g"].value = Hq.reshape(-1, Hq.shape[-1]), cd, gq
-        P["r0"].value, P["rc"].value = r0, r_ref[1:]
-        P["delta"].value, P["omega"].value = delta, omega
         if self.input_cost == "total":
             u_cost = np.zeros((self.horizon, len(self._u_c)))
         elif self.input_cost == "static":
             u_cost = np.tile(self._u_s_now, (self.horizon, 1))
         else:
             u_cost = self._u_target
-        P["ur"].value = (self._u_c - u_cost) @ self._Lr.T
-        P["v_prev"].value = (self._u_applied - self._u_c) / self._S
+        v_ref = (u_ref - self._u_c) / self._S
+        q = {"A": Ad, "B": BdS, "c": cd, "H": Hq, "g": gq, "r0": r0, "rc": r_ref[1:],
+             "delta": delta, "omega": omega, "ur": (self._u_c - u_cost) @ self._Lr.T,
+             "v_prev": (self._u_applied - self._u_c) / self._S,
+             "x0": np.concatenate([r_ref[1:].reshape(-1), v_ref.reshape(-1)])}
         self.stats["qp_solves"] += 1
-        try:
-            J = self._prob.solve(solver=self.solver, **self.solver_opts)
-        except cp.SolverError:
+        sol = self._qp.solve(q)
+        if sol is None:
             return None
-        if self._prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self._v.value is None:
-            return None
-        u = self._u_c + self._S * np.clip(self._v.value, -1.0, 1.0)
-        return self._r.value.copy(), u, float(J), float(self._s.value), lin
+        r, v, J, slack = sol
+        u = self._u_c + self._S * np.clip(v, -1.0, 1.0)
+        return r, u, J, slack, lin
 
     def _accuracy(self, loc, lin, r_ref, u_ref, r, u, J) -> float:
         """GuSTO's model-error ratio rho = sum h ||f - f_lin|| / (J + sum h ||f_lin||) at the

@@ -52,9 +52,9 @@ def test_paper_cost_runs_and_reuses_the_problem(models):
     mpc = ASSMMPC(models["adiabatic"], horizon=2, Qz=1.0, Ru=1e-3)
     r = run_episode(mpc, ENV, seed=0, options={"task": PerlinBox(period=0.5)})
     assert not r.diverged and r.inputs.shape == (50, 2)
-    prob = mpc._prob
+    qp = mpc._qp
     mpc.act(np.zeros(14, np.float32), {"observable": np.zeros(4), "time": 0.5})
-    assert mpc._prob is prob and mpc.stats["failed"] == 0
+    assert mpc._qp is qp and mpc.stats["failed"] == 0
 
 
 def test_bad_input_raises(models):
@@ -71,3 +71,17 @@ def test_bad_input_raises(models):
     arm = load_pretrained("short_arm_4d", "adiabatic", "qpr")
     with pytest.raises(ValueError, match="robot 'short_arm'"):
         run_episode(ASSMMPC(arm), ENV, seed=0)
+
+
+def test_direct_and_cvxpy_backends_agree(models):
+    """The OSQP-direct assembly solves the very problem the cvxpy one states."""
+    task = {"task": PerlinBox(period=0.5)}
+    kw = dict(SETTINGS, Rdu=1e-2)
+    a = run_episode(ASSMMPC(models["adiabatic"], backend="cvxpy", **kw), ENV, seed=0, options=task)
+    b = run_episode(ASSMMPC(models["adiabatic"], backend="direct", **kw), ENV, seed=0, options=task)
+    np.testing.assert_allclose(a.inputs, b.inputs, atol=1e-6)
+    with pytest.raises(ValueError, match="OSQP only"):
+        ASSMMPC(models["adiabatic"], solver="CLARABEL")
+    c = run_episode(ASSMMPC(models["adiabatic"], backend="cvxpy", solver="CLARABEL", **kw), ENV,
+                    seed=0, options=task)
+    np.testing.assert_allclose(c.inputs, b.inputs, atol=1e-4)
