@@ -25,7 +25,7 @@ PENDULUM = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
 TRUNK_PAPER = dict(horizon=2, Qz=1.0, Ru=1e-3)
 TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5)
 ARM_PAPER = dict(horizon=5, Qz=10.0, Ru=0.8)
-ARM = dict(horizon=5, Qz=10.0, Ru=0.8, input_cost="target")
+ARM = dict(horizon=5, Qz=10.0, Ru=1e-3)
 
 CASES = [
     ("assm_gym/DoublePendulum-Track-v0", "double_pendulum", "adiabatic", "qpr", PENDULUM),
@@ -40,6 +40,7 @@ CASES = [
     ("assm_gym/Trunk-Figure8-v0", "trunk_5d", "zeroth", "qpr", TRUNK),
     ("assm_gym/ShortArm-Trifolium-v0", "short_arm_4d", "adiabatic", "qpr", ARM_PAPER),
     ("assm_gym/ShortArm-Trifolium-v0", "short_arm_4d", "adiabatic", "qpr", ARM),
+    ("assm_gym/ShortArm-Trifolium-v0", "short_arm_4d", "adiabatic", "midw", ARM),
     ("assm_gym/ShortArm-Trifolium-v0", "short_arm_4d", "zeroth", "qpr", ARM),
 ]
 

@@ -429,3 +429,28 @@ class ASSMMPC(Controller):
         self._u_prev = u_ref
         self._u_applied = np.clip(u_ref[0], lo, hi)
         return self._u_applied.copy()
+
+
+# Settings per robot, measured in closed loop (benchmarks/assm_mpc_closed_loop.py).
+# The trunk's and the short arm's horizons and Qz are the paper's; Ru is lowered from the
+# paper's (1e-3 for the trunk, 0.8 for the short arm), which on this suite's input units
+# (mN, N m) holds the inputs so far below what the targets need that the tip lags: trunk
+# figure-8 ISE 46% of zero input's at the paper's Ru, 4-5% at 1e-5; short arm 99.8% at
+# 0.8, 41% at 1e-3. The pendulum (no paper setting) needs the learned static map as
+# feedforward (input_cost="target"): its 2D SSM moves the tip along one mode shape only.
+PRESETS: dict[str, dict] = {
+    "double_pendulum": dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target"),
+    "trunk": dict(horizon=2, Qz=1.0, Ru=1e-5),
+    "short_arm": dict(horizon=5, Qz=10.0, Ru=1e-3),
+    "long_arm": dict(horizon=5, Qz=100.0, Ru=1e-3),    # untested in closed loop
+}
+
+
+def pretrained_mpc(recipe: str, variant: str = "adiabatic", interpolation: str = "qpr",
+                   **overrides) -> ASSMMPC:
+    """An :class:`ASSMMPC` on a shipped model (``load_pretrained(recipe, variant,
+    interpolation)``, e.g. ``"trunk_5d"``) with its robot's :data:`PRESETS` settings."""
+    from .ssm.pretrained import load_pretrained
+    model = load_pretrained(recipe, variant, interpolation)
+    settings = {**PRESETS.get(model.robot_, {}), **overrides}
+    return ASSMMPC(model, **settings)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Callable
 
-from controllers import Controller, QuasiStaticPD, ZeroInput
+from controllers import Controller, QuasiStaticPD, ZeroInput, pretrained_mpc
 
 PENDULUM = ("assm_gym/DoublePendulum-Track-v0",)
 ARMS = ("assm_gym/ShortArm-Trifolium-v0", "assm_gym/LongArm-Spiral-v0")
@@ -16,10 +16,21 @@ TRUNK = ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-SphericalRandom-v0",
          "assm_gym/Trunk-SphericalRandomFast-v0", "assm_gym/Trunk-Pacman-v0",
          "assm_gym/Trunk-PacmanObstacles-v0")
 
+# env id -> shipped model recipe of the aSSM MPC entries
+_RECIPE = {"assm_gym/DoublePendulum-Track-v0": "double_pendulum",
+           "assm_gym/Trunk-Figure8-v0": "trunk_5d",
+           "assm_gym/ShortArm-Trifolium-v0": "short_arm_4d"}
+
 ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
     "zero-input": (lambda env_id: ZeroInput(), PENDULUM + ARMS + TRUNK),
     # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
     "quasi-static-pd": (lambda env_id: QuasiStaticPD(), PENDULUM + ARMS),
+    # the aSSM MPC (controllers/assm_mpc.py, settings in its PRESETS) and its zeroth-order
+    # approximation; checked in closed loop on these envs only (no obstacle constraints yet)
+    "assm-mpc": (lambda env_id: pretrained_mpc(_RECIPE[env_id]),
+                 PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/ShortArm-Trifolium-v0")),
+    "assm-mpc-zeroth": (lambda env_id: pretrained_mpc(_RECIPE[env_id], "zeroth"),
+                        PENDULUM + ("assm_gym/Trunk-Figure8-v0",)),
 }
 
 REFERENCE: dict[str, str] = {**{e: "quasi-static-pd" for e in PENDULUM + ARMS},
