@@ -5,7 +5,8 @@
 
 Prints, per (env, model file, settings): ISE, ISE relative to zero input (run here on the
 same env and seed), RMSE, the median and 95th-percentile act() time [ms] and the SCP
-counts. Settings: the paper's where it gives them (trunk: horizon 0.02 s, Qz = I,
+counts (and, with obstacles, the violation ratio and the maximum violation). Settings:
+the paper's where it gives them (trunk: horizon 0.02 s, 0.05 s with obstacles, Qz = I,
 Ru = 1e-3 I; short arm: 0.1 s, Qz = 10 I, Ru = 0.8 I) and the tuned ones beside them.
 """
 from __future__ import annotations
@@ -24,6 +25,7 @@ from controllers.assm_mpc import ASSMMPC  # noqa: E402
 PENDULUM = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
 TRUNK_PAPER = dict(horizon=2, Qz=1.0, Ru=1e-3)
 TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5)
+TRUNK_OBSTACLES = dict(horizon=5, Qz=1.0, Ru=1e-5)     # the paper's 0.05 s with obstacles
 ARM_PAPER = dict(horizon=5, Qz=10.0, Ru=0.8)
 ARM = dict(horizon=5, Qz=10.0, Ru=1e-3)
 
@@ -38,6 +40,12 @@ CASES = [
     ("assm_gym/Trunk-Figure8-v0", "trunk_5d", "adiabatic", "qpr", TRUNK),
     ("assm_gym/Trunk-Figure8-v0", "trunk_5d", "first", "qpr", TRUNK),
     ("assm_gym/Trunk-Figure8-v0", "trunk_5d", "zeroth", "qpr", TRUNK),
+    ("assm_gym/Trunk-PacmanObstacles-v0", "trunk_5d", "adiabatic", "midw", TRUNK_OBSTACLES),
+    ("assm_gym/Trunk-PacmanObstacles-v0", "trunk_5d", "adiabatic", "midw",
+     dict(TRUNK_OBSTACLES, obstacles=False)),
+    ("assm_gym/Trunk-PacmanObstacles-v0", "trunk_5d", "adiabatic", "midw",
+     dict(TRUNK_OBSTACLES, obstacle_margin=0.5)),
+    ("assm_gym/Trunk-PacmanObstacles-v0", "trunk_5d", "zeroth", "qpr", TRUNK_OBSTACLES),
     ("assm_gym/ShortArm-Trifolium-v0", "short_arm_4d", "adiabatic", "qpr", ARM_PAPER),
     ("assm_gym/ShortArm-Trifolium-v0", "short_arm_4d", "adiabatic", "qpr", ARM),
     ("assm_gym/ShortArm-Trifolium-v0", "short_arm_4d", "adiabatic", "midw", ARM),
@@ -65,10 +73,12 @@ def main(argv=None) -> None:
         r = run_episode(mpc, env, seed=args.seed)
         m, st = r.metrics, mpc.stats
         label = f"{robot} {variant}" + ("" if variant == "zeroth" else f" {interp}")
+        viol = (f" | violation ratio {m['violation_ratio']:.4f}, max {m['max_violation']:.3g}"
+                if r.task.obstacles else "")
         print(f"{env} | {label} | {kw} | {m['ise']:.4g} | {m['ise'] / zero[env]:.4f} | "
               f"{m['rmse']:.4g} | {r.solve_ms.median:.2f} ({r.solve_ms.p95:.2f}) | "
               f"{st['qp_solves']} / {st['rejected']} / {st['failed']}"
-              f"{' DIVERGED' if r.diverged else ''} | {time.perf_counter() - t0:.1f}", flush=True)
+              f"{' DIVERGED' if r.diverged else ''} | {time.perf_counter() - t0:.1f}{viol}", flush=True)
 
 
 if __name__ == "__main__":

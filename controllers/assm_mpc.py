@@ -9,9 +9,21 @@ horizon (``model.local(y)``), r0 = V^T (y - y_s), and
          model linearised along the previous iterate), z_k = H_k r_k + g_k,
          u_low <= u_k <= u_high,  ||r_k - rbar_k||_inf <= Delta + s,  s >= 0,
 
-with the trust-region slack s penalised by omega s (methods.md, "The aSSM MPC"). The
-convex subproblem is one cvxpy problem built per episode with Parameters, so a solve is
-a parameter update and a warm-started OSQP call. The first input u_1 is applied.
+with the trust-region slack s penalised by omega s (methods.md, "The aSSM MPC"), and the
+task's spherical obstacles linearised at the previous iterate (soft, penalised). GuSTO:
+a step leaving the trust region raises omega (x5), a step whose model-error ratio is
+above 0.1 shrinks Delta (x0.5), a small change of r stops; the first solve of an episode
+iterates, later ones do one QP from the shifted previous solution. The first input u_1
+is applied; the shifted plan is the next step's reference.
+
+The convex subproblem is built once per episode, so a solve is a data update and a
+warm-started OSQP call: either assembled for OSQP directly on a fixed sparsity pattern
+(``backend="direct"``, the default) or as one cvxpy problem with Parameters
+(``backend="cvxpy"``, the same solutions, a few ms of canonicalisation per solve).
+
+Departures from the paper's cost, both options: ``input_cost`` ("total" is the paper's
+||u||_Ru; "static" and "target" centre it on a static input) and ``Rdu`` (an input-rate
+weight, 0 by default). Settings per robot: :data:`PRESETS`; :func:`pretrained_mpc`.
 """
 from __future__ import annotations
 
@@ -41,11 +53,10 @@ def _weight_root(w, n: int, what: str) -> np.ndarray:
     return (vecs * np.sqrt(np.clip(vals, 0.0, None))).T
 
 
-
 class _CvxpyQP:
     """The convex subproblem as one cvxpy problem with Parameters (built once per episode)."""
 
-    def __init__(self, N, d, n_u, w, LrS, Ldu, solver, opts):
+    def __init__(self, N, d, n_u, w, LrS, Ldu, solver, opts, n_o: int = 0):
         r = cp.Variable((N + 1, d), name="r")
         v = cp.Variable((N, n_u), name="v")
         s = cp.Variable(nonneg=True, name="slack")
@@ -68,6 +79,15 @@ class _CvxpyQP:
             if rate:
                 cost += cp.sum_squares(Ldu @ (v[k] - (v[k - 1] if k else P["v_prev"])))
         cost += P["omega"] * s
+        self.n_o = n_o
+        if n_o:        # linearised obstacles a^T r_k + sigma >= b, sigma >= 0 penalised
+            sigma = cp.Variable(nonneg=True, name="sigma")
+            P["Ao"] = cp.Parameter((N * n_o, d), name="Ao")
+            P["bo"] = cp.Parameter((N, n_o), name="bo")
+            P["omega_o"] = cp.Parameter(nonneg=True, name="omega_o")
+            for k in range(N):
+                cons.append(P["Ao"][k * n_o:(k + 1) * n_o] @ r[k + 1] + sigma >= P["bo"][k])
+            cost += P["omega_o"] * sigma
         self.prob = cp.Problem(cp.Minimize(cost), cons)
         if not self.prob.is_dcp(dpp=True):
             raise RuntimeError("internal: the MPC subproblem is not DPP")
@@ -76,10 +96,14 @@ class _CvxpyQP:
 
     def solve(self, q):
         P = self.P
-        P["A"].value, P["B"].value = q["A"].reshape(-1, q["A"].shape[-1]), q["B"].reshape(-1, q["B"].shape[-1])
+        P["A"].value = q["A"].reshape(-1, q["A"].shape[-1])
+        P["B"].value = q["B"].reshape(-1, q["B"].shape[-1])
         P["H"].value = q["H"].reshape(-1, q["H"].shape[-1])
         for k in ("c", "g", "r0", "rc", "delta", "omega", "ur", "v_prev"):
             P[k].value = q[k]
+        if self.n_o:
+            P["Ao"].value = q["Ao"].reshape(-1, q["Ao"].shape[-1])
+            P["bo"].value, P["omega_o"].value = q["bo"], q["omega_o"]
         try:
             J = self.prob.solve(solver=self.solver, **self.opts)
         except cp.SolverError:
@@ -94,15 +118,18 @@ class _DirectQP:
     is a data update (``Px``, ``Ax``, ``q``, ``l``, ``u``) and a warm-started OSQP call,
     without cvxpy's per-solve canonicalisation (a few ms).
 
-    x = (r_1..r_N, v_1..v_N, s); cost 1/2 x^T P x + q^T x + const equal to the cvxpy one.
+    x = (r_1..r_N, v_1..v_N, s[, sigma]); cost 1/2 x^T P x + q^T x + const, equal to the
+    cvxpy one. ``n_o`` linearised obstacle rows per step share the slack sigma.
     """
 
-    def __init__(self, N, d, n_u, w, LrS, Ldu, opts):
+    def __init__(self, N, d, n_u, w, LrS, Ldu, opts, n_o: int = 0):
         import osqp
         from scipy import sparse
-        self.N, self.d, self.n_u = N, d, n_u
+        self.N, self.d, self.n_u, self.n_o = N, d, n_u, n_o
         nr, nv = N * d, N * n_u
-        self.n = n = nr + nv + 1
+        self.i_s = nr + nv                        # trust-region slack
+        self.i_o = nr + nv + 1                    # obstacle slack (if any)
+        self.n = n = nr + nv + 1 + (1 if n_o else 0)
         self.ir = lambda k: slice(k * d, (k + 1) * d)                 # r_{k+1}
         self.iv = lambda k: slice(nr + k * n_u, nr + (k + 1) * n_u)    # v_{k+1}
         # constant input part of the cost: ||G v + ur||^2 + ||L (D v - e)||^2
@@ -115,8 +142,10 @@ class _DirectQP:
             Pm[self.ir(k), self.ir(k)] = True
         Pm[nr:nr + nv, nr:nr + nv] = True
         self.P_v = 2.0 * (G.T @ G + LD.T @ LD)
-        # constraints: dynamics (N d), input box (N n_u), trust region (2 N d), slack (1)
-        m = nr + nv + 2 * nr + 1
+        # rows: dynamics (N d), input box (N n_u), trust region (2 N d), s >= 0,
+        # obstacles (N n_o), sigma >= 0
+        no = N * n_o
+        m = nr + nv + 2 * nr + 1 + (no + 1 if n_o else 0)
         Am = np.zeros((m, n), bool)
         A0 = np.zeros((m, n))
         for k in range(N):
@@ -127,17 +156,27 @@ class _DirectQP:
             Am[rows, self.iv(k)] = True
         A0[nr:nr + nv, nr:nr + nv] = np.eye(nv)
         t0, t1 = nr + nv, nr + nv + nr
+        self.t0 = t0
         A0[t0:t1, :nr] = np.eye(nr)
-        A0[t0:t1, -1] = -1.0                           # r - s <= rc + delta
+        A0[t0:t1, self.i_s] = -1.0                      # r - s <= rc + delta
         A0[t1:t1 + nr, :nr] = np.eye(nr)
-        A0[t1:t1 + nr, -1] = 1.0                       # r + s >= rc - delta
-        A0[-1, -1] = 1.0                               # s >= 0
+        A0[t1:t1 + nr, self.i_s] = 1.0                  # r + s >= rc - delta
+        A0[t1 + nr, self.i_s] = 1.0                     # s >= 0
+        l0 = [np.zeros(nr), -np.ones(nv), np.full(nr, -np.inf), np.zeros(nr), [0.0]]
+        u0 = [np.zeros(nr), np.ones(nv), np.zeros(nr), np.full(nr, np.inf), [np.inf]]
+        if n_o:
+            self.o0 = o0 = t1 + nr + 1
+            for k in range(N):
+                Am[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = True
+            A0[o0:o0 + no, self.i_o] = 1.0              # a^T r + sigma >= b
+            A0[o0 + no, self.i_o] = 1.0                 # sigma >= 0
+            l0 += [np.zeros(no), [0.0]]
+            u0 += [np.full(no, np.inf), [np.inf]]
         Am |= A0 != 0
         self.A0, self.m = A0, m
         self.P_idx = self._pattern(np.triu(Pm))
         self.A_idx = self._pattern(Am)
-        self.l0 = np.concatenate([np.zeros(nr), -np.ones(nv), np.full(nr, -np.inf), np.zeros(nr), [0.0]])
-        self.u0 = np.concatenate([np.zeros(nr), np.ones(nv), np.zeros(nr), np.full(nr, np.inf), [np.inf]])
+        self.l0, self.u0 = np.concatenate(l0), np.concatenate(u0)
         self.osqp, self.sparse, self.opts = osqp, sparse, opts
         self.solver = None
 
@@ -152,7 +191,7 @@ class _DirectQP:
         return self.sparse.csc_matrix((dense[rows, cols], rows, indptr), shape=dense.shape)
 
     def solve(self, q):
-        N, d, nr = self.N, self.d, self.N * self.d
+        N, d, nr, nv = self.N, self.d, self.N * self.d, self.N * self.n_u
         n = self.n
         P = np.zeros((n, n))
         qv = np.zeros(n)
@@ -161,12 +200,12 @@ class _DirectQP:
             H, g = q["H"][k], q["g"][k]
             P[self.ir(k), self.ir(k)] = 2.0 * H.T @ H
             qv[self.ir(k)] = 2.0 * H.T @ g
-        P[nr:-1, nr:-1] = self.P_v
+        P[nr:nr + nv, nr:nr + nv] = self.P_v
         e = np.zeros(self.LD.shape[0])
         e[:self.n_u] = self.Ldu @ q["v_prev"]          # L (D v - e), e = (L v_0, 0, ...)
-        qv[nr:-1] = 2.0 * (self.G.T @ q["ur"].reshape(-1) - self.LD.T @ e)
+        qv[nr:nr + nv] = 2.0 * (self.G.T @ q["ur"].reshape(-1) - self.LD.T @ e)
         const += float(e @ e)
-        qv[-1] = q["omega"]
+        qv[self.i_s] = q["omega"]
         A = self.A0.copy()
         l, u = self.l0.copy(), self.u0.copy()
         beq = q["c"].copy()
@@ -179,9 +218,15 @@ class _DirectQP:
             A[rows, self.iv(k)] = -q["B"][k]
         l[:nr] = u[:nr] = beq.reshape(-1)
         rc = q["rc"].reshape(-1)
-        t0 = nr + N * self.n_u
+        t0 = self.t0
         u[t0:t0 + nr] = rc + q["delta"]
         l[t0 + nr:t0 + 2 * nr] = rc - q["delta"]
+        if self.n_o:
+            qv[self.i_o] = q["omega_o"]
+            o0, n_o = self.o0, self.n_o
+            for k in range(N):
+                A[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = q["Ao"][k]
+            l[o0:o0 + N * n_o] = q["bo"].reshape(-1)
         Ps, As = self._csc(np.triu(P), self.P_idx), self._csc(A, self.A_idx)
         if self.solver is None:
             self.solver = self.osqp.OSQP()
@@ -189,13 +234,14 @@ class _DirectQP:
         else:
             self.solver.update(q=qv, l=l, u=u, Px=Ps.data, Ax=As.data)
         if q.get("x0") is not None:
-            self.solver.warm_start(x=np.concatenate([q["x0"], [0.0]]))
+            self.solver.warm_start(x=np.concatenate([q["x0"], np.zeros(n - nr - nv)]))
         res = self.solver.solve(raise_error=False)
         if res.info.status_val not in (1, 2) or res.x is None or not np.all(np.isfinite(res.x)):
             return None
         x = res.x
         r = np.vstack([q["r0"], x[:nr].reshape(N, d)])
-        return r, x[nr:-1].reshape(N, self.n_u), float(res.info.obj_val + const), float(max(x[-1], 0.0))
+        return (r, x[nr:nr + nv].reshape(N, self.n_u), float(res.info.obj_val + const),
+                float(max(x[self.i_s], 0.0)))
 
 
 class ASSMMPC(Controller):
@@ -233,6 +279,10 @@ class ASSMMPC(Controller):
             and updates its data in place; "cvxpy" builds one cvxpy problem with
             Parameters per episode (same problem, same solutions to the solver tolerance,
             a few ms of cvxpy work per solve).
+        obstacles: whether to add the task's spherical obstacles ||z - c|| >= rho, each
+            linearised at the previous iterate's tips z_k as n^T (z_k - c) >= rho + margin
+            (n the unit vector from c to z_k), softened by one slack sigma >= 0 with cost
+            ``obstacle_penalty`` sigma (per workspace unit); ``obstacle_margin`` pads rho.
         solver_opts: keyword arguments of the solver.
         name: the leaderboard name (default "assm-mpc" plus the model variant).
     """
@@ -244,8 +294,9 @@ class ASSMMPC(Controller):
                  penalty_max: float = 1e10, ratio: float = 0.1, shrink: float = 0.5,
                  converge: float = 1e-3, first_iters: int = 20, iters: int = 1,
                  input_cost: str = "total", Rdu=0.0, solver: str = "OSQP",
-                 backend: str = "direct", solver_opts: dict | None = None,
-                 name: str | None = None) -> None:
+                 backend: str = "direct", obstacles: bool = True,
+                 obstacle_penalty: float = 1e4, obstacle_margin: float = 0.0,
+                 solver_opts: dict | None = None, name: str | None = None) -> None:
         if not isinstance(model, SSMModel):
             raise TypeError(f"ASSMMPC needs a fitted SSMModel (AdiabaticSSM, FirstOrderSSM, "
                             f"ZerothOrderSSM), got {type(model).__name__}")
@@ -254,7 +305,8 @@ class ASSMMPC(Controller):
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1 control step, got {horizon}")
         if solver not in cp.installed_solvers():
-            raise ValueError(f"solver {solver!r} is not installed; available: {cp.installed_solvers()}")
+            raise ValueError(f"solver {solver!r} is not installed; "
+                             f"available: {cp.installed_solvers()}")
         self.model = model
         self.horizon = int(horizon)
         self.Qz, self.Ru = Qz, Ru
@@ -268,6 +320,8 @@ class ASSMMPC(Controller):
             raise ValueError("input_cost='target' needs a model gridded over the static tip "
                              f"(grid='tip'), this one has grid={model.grid!r}")
         self.input_cost, self.Rdu = input_cost, Rdu
+        self.obstacles, self.obstacle_penalty = bool(obstacles), float(obstacle_penalty)
+        self.obstacle_margin = float(obstacle_margin)
         if backend not in ("direct", "cvxpy"):
             raise ValueError(f"backend must be 'direct' or 'cvxpy', got {backend!r}")
         if backend == "direct" and solver != "OSQP":
@@ -279,7 +333,8 @@ class ASSMMPC(Controller):
             default = {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 10000, "polishing": True}
             default["warm_start" if backend == "cvxpy" else "warm_starting"] = True
         self.solver_opts = {**default, **(solver_opts or {})}
-        self.name = name or ("assm-mpc" if model.variant == "adiabatic" else f"assm-mpc-{model.variant}")
+        self.name = name or ("assm-mpc" if model.variant == "adiabatic"
+                             else f"assm-mpc-{model.variant}")
         self.stats: dict = {}
 
     # -- episode setup ---------------------------------------------------------------------
@@ -303,11 +358,14 @@ class ASSMMPC(Controller):
         LrS = Lr * S
         self._Lr = Lr
         Ldu = _weight_root(self.Rdu, n_u, "Rdu") * S
+        obs = tuple(spec.task.obstacles) if self.obstacles else ()
+        self._obs_c = np.array([o.center for o in obs], float).reshape(len(obs), w)
+        self._obs_rho = np.array([o.radius for o in obs], float) + self.obstacle_margin
         # the convex subproblem, built once per episode
         if self.backend == "cvxpy":
-            self._qp = _CvxpyQP(N, d, n_u, w, LrS, Ldu, self.solver, self.solver_opts)
+            self._qp = _CvxpyQP(N, d, n_u, w, LrS, Ldu, self.solver, self.solver_opts, len(obs))
         else:
-            self._qp = _DirectQP(N, d, n_u, w, LrS, Ldu, self.solver_opts)
+            self._qp = _DirectQP(N, d, n_u, w, LrS, Ldu, self.solver_opts, len(obs))
         self._hist: deque = deque(maxlen=m.delay_span + 1)
         self._u_prev = None            # previous optimal inputs (N, n_u), physical units
         self._first = True
@@ -351,6 +409,18 @@ class ASSMMPC(Controller):
              "delta": delta, "omega": omega, "ur": (self._u_c - u_cost) @ self._Lr.T,
              "v_prev": (self._u_applied - self._u_c) / self._S,
              "x0": np.concatenate([r_ref[1:].reshape(-1), v_ref.reshape(-1)])}
+        if len(self._obs_rho):
+            # n^T (H r + g - c) >= rho, n the unit normal at the reference tip
+            z_ref = np.einsum("nij,nj->ni", lin.H, r_ref[1:]) + lin.g          # (N, w)
+            diff = z_ref[:, None, :] - self._obs_c[None]                       # (N, n_o, w)
+            dist = np.linalg.norm(diff, axis=-1, keepdims=True)
+            away = gamma[:, None, :] - self._obs_c[None]                       # fallback
+            nrm = np.where(dist > 1e-9, diff / np.maximum(dist, 1e-300),
+                           away / np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-300))
+            q["Ao"] = np.einsum("now,nwd->nod", nrm, lin.H)
+            q["bo"] = (self._obs_rho[None] + np.einsum("now,ow->no", nrm, self._obs_c)
+                       - np.einsum("now,nw->no", nrm, lin.g))
+            q["omega_o"] = self.obstacle_penalty
         self.stats["qp_solves"] += 1
         sol = self._qp.solve(q)
         if sol is None:

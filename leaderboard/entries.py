@@ -16,10 +16,19 @@ TRUNK = ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-SphericalRandom-v0",
          "assm_gym/Trunk-SphericalRandomFast-v0", "assm_gym/Trunk-Pacman-v0",
          "assm_gym/Trunk-PacmanObstacles-v0")
 
-# env id -> shipped model recipe of the aSSM MPC entries
-_RECIPE = {"assm_gym/DoublePendulum-Track-v0": "double_pendulum",
-           "assm_gym/Trunk-Figure8-v0": "trunk_5d",
-           "assm_gym/ShortArm-Trifolium-v0": "short_arm_4d"}
+# env id -> (shipped model recipe, variant, interpolation, settings over the robot's
+# PRESETS) of the aSSM MPC entries: the envs it was checked on in closed loop
+_RECIPE = {"assm_gym/DoublePendulum-Track-v0": ("double_pendulum", "adiabatic", "qpr", {}),
+           "assm_gym/Trunk-Figure8-v0": ("trunk_5d", "adiabatic", "midw", {}),
+           # the paper's 0.05 s horizon with obstacles
+           "assm_gym/Trunk-PacmanObstacles-v0": ("trunk_5d", "adiabatic", "midw", {"horizon": 5}),
+           "assm_gym/ShortArm-Trifolium-v0": ("short_arm_4d", "adiabatic", "qpr", {})}
+
+
+def _assm_mpc(env_id: str, variant: str | None = None) -> Controller:
+    recipe, default, interpolation, settings = _RECIPE[env_id]
+    return pretrained_mpc(recipe, variant or default, interpolation, **settings)
+
 
 ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
     "zero-input": (lambda env_id: ZeroInput(), PENDULUM + ARMS + TRUNK),
@@ -27,10 +36,9 @@ ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
     "quasi-static-pd": (lambda env_id: QuasiStaticPD(), PENDULUM + ARMS),
     # the aSSM MPC (controllers/assm_mpc.py, settings in its PRESETS) and its zeroth-order
     # approximation; checked in closed loop on these envs only (no obstacle constraints yet)
-    "assm-mpc": (lambda env_id: pretrained_mpc(_RECIPE[env_id]),
-                 PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/ShortArm-Trifolium-v0")),
-    "assm-mpc-zeroth": (lambda env_id: pretrained_mpc(_RECIPE[env_id], "zeroth"),
-                        PENDULUM + ("assm_gym/Trunk-Figure8-v0",)),
+    "assm-mpc": (lambda env_id: _assm_mpc(env_id), tuple(_RECIPE)),
+    "assm-mpc-zeroth": (lambda env_id: _assm_mpc(env_id, "zeroth"),
+                        PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-PacmanObstacles-v0")),
 }
 
 REFERENCE: dict[str, str] = {**{e: "quasi-static-pd" for e in PENDULUM + ARMS},

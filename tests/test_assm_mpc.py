@@ -1,9 +1,11 @@
-"""The aSSM MPC in closed loop on the double pendulum (fast: about 45 s on one core)."""
+"""The aSSM MPC in closed loop on the double pendulum (fast: about 30 s on one core)."""
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 
 import assm_gym  # noqa: F401
-from assm_gym.tasks import PerlinBox
+from assm_gym.tasks import PerlinBox, Sphere
 from controllers import ZeroInput, load_pretrained, run_episode
 from controllers.assm_mpc import ASSMMPC
 
@@ -85,3 +87,22 @@ def test_direct_and_cvxpy_backends_agree(models):
     c = run_episode(ASSMMPC(models["adiabatic"], backend="cvxpy", solver="CLARABEL", **kw), ENV,
                     seed=0, options=task)
     np.testing.assert_allclose(c.inputs, b.inputs, atol=1e-4)
+
+
+@dataclass(frozen=True)
+class _BoxWithSphere(PerlinBox):
+    """The pendulum track with a sphere of 0.03 rad sitting on it at 60% of the episode."""
+
+    @property
+    def obstacles(self):
+        return (Sphere(tuple(float(x) for x in self(0.6 * self.duration)), 0.03),)
+
+
+def test_linearised_obstacles_keep_the_tip_out(models):
+    task = {"task": _BoxWithSphere(period=3.0)}
+    free, avoid = (run_episode(ASSMMPC(models["adiabatic"], obstacles=flag, **SETTINGS), ENV,
+                               seed=0, options=task).metrics for flag in (False, True))
+    # measured: violation ratio 0.033 -> 0.013, max violation 17.4 -> 5.5 mrad
+    assert free["max_violation"] > 0.01
+    assert avoid["max_violation"] < 0.5 * free["max_violation"]
+    assert avoid["violation_ratio"] < 0.6 * free["violation_ratio"]
