@@ -29,7 +29,6 @@ from __future__ import annotations
 
 from collections import deque
 
-import cvxpy as cp
 import numpy as np
 
 from .base import Controller, EpisodeSpec
@@ -57,6 +56,8 @@ class _CvxpyQP:
     """The convex subproblem as one cvxpy problem with Parameters (built once per episode)."""
 
     def __init__(self, N, d, n_u, w, LrS, Ldu, solver, opts, n_o: int = 0):
+        import cvxpy as cp            # only this backend needs it (import takes ~1 s)
+        self.cp = cp
         r = cp.Variable((N + 1, d), name="r")
         v = cp.Variable((N, n_u), name="v")
         s = cp.Variable(nonneg=True, name="slack")
@@ -95,7 +96,7 @@ class _CvxpyQP:
         self.solver, self.opts = solver, opts
 
     def solve(self, q):
-        P = self.P
+        P, cp = self.P, self.cp
         P["A"].value = q["A"].reshape(-1, q["A"].shape[-1])
         P["B"].value = q["B"].reshape(-1, q["B"].shape[-1])
         P["H"].value = q["H"].reshape(-1, q["H"].shape[-1])
@@ -304,9 +305,6 @@ class ASSMMPC(Controller):
             raise ValueError("ASSMMPC needs a fitted model (call fit or load_model first)")
         if int(horizon) < 1:
             raise ValueError(f"horizon must be >= 1 control step, got {horizon}")
-        if solver not in cp.installed_solvers():
-            raise ValueError(f"solver {solver!r} is not installed; "
-                             f"available: {cp.installed_solvers()}")
         self.model = model
         self.horizon = int(horizon)
         self.Qz, self.Ru = Qz, Ru
@@ -327,6 +325,11 @@ class ASSMMPC(Controller):
         if backend == "direct" and solver != "OSQP":
             raise ValueError(f"the direct backend solves with OSQP only (got solver {solver!r}); "
                              "use backend='cvxpy' for other solvers")
+        if backend == "cvxpy":
+            import cvxpy as cp
+            if solver not in cp.installed_solvers():
+                raise ValueError(f"solver {solver!r} is not installed; "
+                                 f"available: {cp.installed_solvers()}")
         self.solver, self.backend = solver, backend
         default = {}
         if solver == "OSQP":

@@ -70,6 +70,8 @@ def test_bad_input_raises(models):
         run_episode(ASSMMPC(models["adiabatic"], Qz=[1.0, 2.0, 3.0]), ENV, seed=0)
     with pytest.raises(ValueError, match="robot 'double_pendulum'"):
         run_episode(ASSMMPC(models["adiabatic"]), "assm_gym/ShortArm-Trifolium-v0", seed=0)
+    with pytest.raises(ValueError, match="grid='tip'"):    # the trunk's QPR grid is reduced
+        ASSMMPC(load_pretrained("trunk_5d", "adiabatic", "qpr"), input_cost="target")
     arm = load_pretrained("short_arm_4d", "adiabatic", "qpr")
     with pytest.raises(ValueError, match="robot 'short_arm'"):
         run_episode(ASSMMPC(arm), ENV, seed=0)
