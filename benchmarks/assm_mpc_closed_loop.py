@@ -56,12 +56,24 @@ CASES = [
 ]
 
 
+def _key(env: str, robot: str, variant: str, interp: str, kw: dict) -> str:
+    """name of a case's headline line, e.g. trunk_figure8_trunk_5d_adiabatic_midw_rel_ise"""
+    tag = {id(TRUNK_PAPER): "_paper", id(ARM_PAPER): "_paper"}.get(id(kw), "")
+    if kw.get("obstacles") is False:
+        tag = "_no_obstacles"
+    elif kw.get("obstacle_margin"):
+        tag = "_margin"
+    name = env.split("/")[-1].rsplit("-v", 1)[0].lower().replace("-", "_")
+    model = robot + "_" + variant + ("" if variant == "zeroth" else "_" + interp)
+    return f"{name}_{model}{tag}_rel_ise"
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default="", help="run the cases whose env id contains this")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    zero = {}
+    zero, headline = {}, {}
     print("env | model | settings | ISE | rel. zero input | RMSE | act ms median (p95) | "
           "QPs / rejected / failed | wall s")
     for env, robot, variant, interp, kw in CASES:
@@ -82,6 +94,9 @@ def main(argv=None) -> None:
               f"{m['rmse']:.4g} | {r.solve_ms.median:.2f} ({r.solve_ms.p95:.2f}) | "
               f"{st['qp_solves']} / {st['rejected']} / {st['failed']}"
               f"{' DIVERGED' if r.diverged else ''} | {time.perf_counter() - t0:.1f}{viol}", flush=True)
+        headline[_key(env, robot, variant, interp, kw)] = m["ise"] / zero[env]
+    for k, v in headline.items():           # ISE relative to zero input, one per case
+        print(f"{k}={v:.4g}")
 
 
 if __name__ == "__main__":

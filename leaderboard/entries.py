@@ -35,7 +35,7 @@ ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
     # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
     "quasi-static-pd": (lambda env_id: QuasiStaticPD(), PENDULUM + ARMS),
     # the aSSM MPC (controllers/assm_mpc.py, settings in its PRESETS) and its zeroth-order
-    # approximation; checked in closed loop on these envs only (no obstacle constraints yet)
+    # approximation; checked in closed loop on these envs only
     "assm-mpc": (lambda env_id: _assm_mpc(env_id), tuple(_RECIPE)),
     "assm-mpc-zeroth": (lambda env_id: _assm_mpc(env_id, "zeroth"),
                         PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-PacmanObstacles-v0")),
