@@ -50,7 +50,7 @@ def test_same_seed_same_result(models):
 
 
 def test_paper_cost_runs_and_reuses_the_problem(models):
-    """The paper's cost (||u||_Ru on the total input): one cvxpy problem per episode."""
+    """The paper's cost (||u||_Ru on the total input): one QP set up per episode, reused."""
     mpc = ASSMMPC(models["adiabatic"], horizon=2, Qz=1.0, Ru=1e-3)
     r = run_episode(mpc, ENV, seed=0, options={"task": PerlinBox(period=0.5)})
     assert not r.diverged and r.inputs.shape == (50, 2)
