@@ -111,40 +111,76 @@ class Robot(ABC):
         finally:
             self.state, self.time = saved, t
 
+    def _static_state(self, u) -> np.ndarray:
+        """:meth:`equilibrium` with the robot's own state and time kept."""
+        saved, t = self.state, self.time
+        try:
+            return self.equilibrium(u)
+        finally:
+            self.state, self.time = saved, t
+
+    def _tip_of(self, state) -> np.ndarray:
+        """The tip in ``state`` (the robot's own state untouched)."""
+        saved, t = self.state, self.time
+        try:
+            self.state = state
+            return self.tip()
+        finally:
+            self.state, self.time = saved, t
+
+    def static_jacobian(self, u, state=None) -> np.ndarray:
+        """d static tip / du (n_w, n_u) at input ``u`` whose equilibrium is ``state``
+        (solved if None). Generic: forward differences with an absolute step of 1e-3 of
+        each input's range (scipy's relative default is below a static solver's
+        tolerance near u = 0), stepping inward at the upper bound; an input with no
+        static state counts as far away. Robots with an analytic one override it."""
+        u = np.asarray(u, float)
+        f0 = self._tip_of(self._static_state(u) if state is None else state)
+        h = 1e-3 * (self.u_high - self.u_low)
+        J = np.empty((f0.size, self.n_u))
+        for i in range(self.n_u):
+            du = h[i] if u[i] + h[i] <= self.u_high[i] else -h[i]
+            e = u.copy()
+            e[i] += du
+            try:
+                fi = self.static_tip(e)
+            except RuntimeError:
+                fi = np.full(f0.shape, 1e3 * self.length_scale)
+            J[:, i] = (fi - f0) / du
+        return J
+
     def static_input(self, z, u0=None) -> np.ndarray:
         """The input whose equilibrium tip is closest to ``z`` (inverse statics).
 
-        Generic bounded least squares over :meth:`static_tip`; robots with a closed
-        form override it. Costly for large simulators.
+        Generic bounded least squares over the static tip with :meth:`static_jacobian`
+        (each equilibrium solved once for the residual and the Jacobian); robots with a
+        closed form override it. Costly for large simulators. An input with no static
+        state (``SimulationDiverged`` or a failed static solve) counts as far away.
         """
         z = np.asarray(z, dtype=float)
         u0 = np.clip(np.zeros(self.n_u) if u0 is None else np.asarray(u0, float),
                      self.u_low, self.u_high)
-        # forward differences with an absolute step of 1e-3 of each input's range (scipy's
-        # relative default is below the static solver's tolerance near u = 0), stepping
-        # inward at the upper bound
-        h = 1e-3 * (self.u_high - self.u_low)
-        far = 1e3 * self.length_scale
+        last: dict = {}
 
-        def tip(u):
-            try:
-                return self.static_tip(u)
-            except RuntimeError:     # SimulationDiverged or a failed static solve: far away
-                return np.full(z.shape, far)
+        def static(u):
+            if last.get("u") is None or not np.array_equal(last["u"], u):
+                try:
+                    last["s"] = self._static_state(u)
+                except RuntimeError:
+                    last["s"] = None
+                last["u"] = u.copy()
+            return last["s"]
+
+        def residual(u):
+            s = static(u)
+            return np.full(z.shape, 1e3 * self.length_scale) if s is None else self._tip_of(s) - z
 
         def jac(u):
-            f0 = tip(u)
-            J = np.empty((f0.size, self.n_u))
-            for i in range(self.n_u):
-                du = h[i] if u[i] + h[i] <= self.u_high[i] else -h[i]
-                e = u.copy()
-                e[i] += du
-                J[:, i] = (tip(e) - f0) / du
-            return J
+            s = static(u)
+            return np.zeros((z.size, self.n_u)) if s is None else self.static_jacobian(u, s)
 
-        sol = least_squares(lambda u: tip(u) - z, u0, jac=jac,
-                            bounds=(self.u_low, self.u_high), xtol=1e-10)
-        return sol.x
+        return least_squares(residual, u0, jac=jac, bounds=(self.u_low, self.u_high),
+                             xtol=1e-10).x
 
     def skeleton(self) -> list[np.ndarray]:
         """Polylines of the body for rendering, each ``(k, 3)`` in the robot frame.

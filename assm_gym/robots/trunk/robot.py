@@ -347,46 +347,14 @@ class Trunk(Robot):
             tm["steps"] = tm.get("steps", 0) + 1
         return n_clipped
 
-    def static_input(self, z, u0=None) -> np.ndarray:
-        """The tensions [mN] whose static tip is closest to ``z`` [mm] (bounded least
-        squares with the analytic :meth:`static_jacobian`: one sparse factorisation per
-        iteration instead of 8 static solves; 0.5-3 min). Tensions with no static state
-        (an inverted element) count as far."""
-        from scipy.optimize import least_squares
-        z = np.asarray(z, dtype=float)
-        u0 = np.clip(np.zeros(N_CABLES) if u0 is None else np.asarray(u0, float),
-                     self.u_low, self.u_high)
-        last: dict = {}
-
-        def static(u):
-            if last.get("u") is None or not np.array_equal(last["u"], u):
-                try:
-                    last["s"] = self.equilibrium(u)
-                except RuntimeError:
-                    last["s"] = None
-                last["u"] = u.copy()
-            return last["s"]
-
-        def residual(u):
-            s = static(u)
-            if s is None:
-                return np.full(3, 1e3 * self.length_scale)
-            n = self.tip_node
-            return s[3 * n:3 * n + 3] - self._rest[3 * n:3 * n + 3] - z
-
-        def jac(u):
-            s = static(u)
-            return np.zeros((3, N_CABLES)) if s is None else self.static_jacobian(u, s)
-
-        return least_squares(residual, u0, jac=jac, bounds=(self.u_low, self.u_high),
-                             xtol=1e-10).x
-
     def static_jacobian(self, u, state=None) -> np.ndarray:
         """d tip / du (3, 8) [mm/mN] of the static map at the equilibrium ``state`` of
         tensions ``u`` (default: solved here): S K^-1 B, K the consistent tangent with
-        the cable stiffness, B = df/du, S the tip node's rows."""
+        the cable stiffness, B = df/du, S the tip node's rows. Analytic: one sparse
+        factorisation, where the generic one takes 8 static solves (so the inherited
+        :meth:`static_input` takes 0.5-3 min)."""
         u = np.asarray(u, float)
-        state = self.equilibrium(u) if state is None else state
+        state = self._static_state(u) if state is None else state
         K = self.tangent_stiffness(state, u).tocsc()
         rows = 3 * (self.tip_node - self.n_fixed) + np.arange(3)
         return splu(K).solve(self.input_matrix(state))[rows]
