@@ -100,17 +100,23 @@ def tracking_metrics(t, z, gamma, task, tube_radius: float, length_scale: float)
     ``tube_radius`` is the (possibly noise-widened) tube; ``length_scale`` is L of the
     normalised ISE. ``tube_fraction`` is the paper's (distance to the nearest track
     point, so a robot at rest on a track through the rest state scores well);
-    ``sync_tube_fraction`` counts samples within the tube of the current target.
+    ``sync_tube_fraction`` counts samples within the tube of the current target. Only the
+    task's ``scored_axes`` count (all by default); obstacles are checked in full.
     """
+    z_full = np.asarray(z, float)
+    axes = getattr(task, "scored_axes", None)
+    cols = slice(None) if axes is None else list(axes)
+    z, gamma = z_full[:, cols], np.asarray(gamma, float)[:, cols]
+    track = task.samples()[1][:, cols]
     value = ise(t, z, gamma)
     duration = float(t[-1] - t[0])
     return {
         "ise": value,
         "normalised_ise": normalised_ise(value, duration, length_scale) if duration > 0 else np.nan,
         "rmse": float(np.sqrt(np.mean(np.sum((np.asarray(z) - gamma) ** 2, axis=-1)))),
-        "violation_ratio": violation_ratio(z, task.obstacles),
-        "max_violation": max_violation(z, task.obstacles),
-        "tube_fraction": tube_fraction(z, task.samples()[1], tube_radius),
+        "violation_ratio": violation_ratio(z_full, task.obstacles),
+        "max_violation": max_violation(z_full, task.obstacles),
+        "tube_fraction": tube_fraction(z, track, tube_radius),
         "sync_tube_fraction": float(np.mean(
             np.linalg.norm(np.asarray(z) - gamma, axis=-1) <= tube_radius)),
     }

@@ -76,6 +76,11 @@ class Controller(ABC):
     def act(self, obs: np.ndarray, info: dict) -> np.ndarray:
         """The input for the next control period, shape ``(n_u,)``."""
 
+    def diagnostics(self) -> dict:
+        """Counts of the episode so far (e.g. the MPC's solver failures), which the harness
+        adds to the episode's metrics; none by default."""
+        return {}
+
 
 class ZeroInput(Controller):
     """Open-loop zero input: the robot stays at rest. The floor every method must beat."""

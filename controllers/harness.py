@@ -107,6 +107,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
             **metrics.timing_stats(result.solve_s),
             "n_clipped": n_clipped, "diverged": diverged,
             "completed": float(len(result.inputs) / unwrapped.n_steps),  # share of steps run
+            **controller.diagnostics(),
         }
         return result
     finally:

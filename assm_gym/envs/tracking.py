@@ -108,7 +108,9 @@ class TrackingEnv(gym.Env):
         if task.randomized and "task" not in options:
             task = task.with_seed(int(self.np_random.integers(2 ** 31)))
         self.task = task
-        self._track = cKDTree(task.samples()[1])
+        # the scored workspace axes (a planar track ignores z in its tube and reward)
+        self._axes = slice(None) if task.scored_axes is None else list(task.scored_axes)
+        self._track = cKDTree(task.samples()[1][:, self._axes])
         self._tube_radius = task.tube_radius + self.feedback_noise
         self.robot.reset()
         self._k = 0
@@ -134,7 +136,7 @@ class TrackingEnv(gym.Env):
         self._tips.append(tip)
         self._obs = self._observe(tip)
         info = self._info(tip, n_clipped, diverged=False)
-        err = np.linalg.norm(tip - info["target"])
+        err = np.linalg.norm((tip - info["target"])[self._axes])
         reward = -(err / self.tube_radius) ** 2 - (10.0 if info["violation"] else 0.0)
         return self._obs.copy(), float(reward), False, self._k >= self.n_steps, info
 
@@ -181,7 +183,7 @@ class TrackingEnv(gym.Env):
 
     def _info(self, tip: np.ndarray, n_clipped: int, diverged: bool) -> dict:
         target = self.task(self.time)
-        track_distance = float(self._track.query(tip)[0])
+        track_distance = float(self._track.query(tip[self._axes])[0])
         dist = min((float(s.signed_distance(tip)) for s in self.task.obstacles), default=math.inf)
         return {
             "time": self.time,                       # [s]

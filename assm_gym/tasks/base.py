@@ -34,6 +34,9 @@ class Task:
         tube_radius: radius of the operational tolerance tube, in workspace units
             (the paper's rule: 2% of the track length where it gives no number).
         obstacles: spherical constraints the tip must stay out of.
+        scored_axes: the workspace coordinates the scores (and a controller's tracking
+            cost) use, e.g. (0, 1) for a planar track; ``None``: all of them. The others
+            are still logged and plotted.
     """
 
     seed: int = 0
@@ -42,6 +45,7 @@ class Task:
     name = "task"
     robot = "robot"       # name of the robot this task is written for
     units = ""            # workspace units of Gamma
+    scored_axes: tuple[int, ...] | None = None
     duration: float = field(init=False, default=0.0)
 
     # -- the contract -----------------------------------------------------------

@@ -26,9 +26,13 @@ class Figure8(Task):
     """Trunk figure-8 [mm]: x = -40 sin th, y = 40 sin 2 th, z = 0, th = 2 pi t / 10.
 
     One 10 s period, clockwise, from the origin; mean speed 37.72 mm/s (paper 37.7).
+    Planar: scored (and tracked) in x and y only, as the paper plots and compares it; the
+    trunk cannot hold z = 0 at 40 mm off centre (its static tips lie on a bowl, z rising
+    about 10 mm there).
     """
 
     name, robot, units = "figure8", "trunk", "mm"
+    scored_axes = (0, 1)
     amplitude: float = 40.0   # [mm]
     period: float = 10.0      # [s]
 

@@ -1,0 +1,69 @@
+"""What the MPC core plans with: a small local-model protocol, independent of the method.
+
+At every control step the core hands a :class:`PlanningModel` the observable history and
+gets back a :class:`LocalModel` in reduced coordinates r (d,) with the current r0. The
+core only ever asks the local model for its vector field, one integration step and its
+affine :class:`Linearisation` along a plan; the aSSM (controllers/assm_mpc.py), Koopman
+and TPWL (baselines/) are such models.
+"""
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..ssm.models import Linearisation
+
+__all__ = ["Linearisation", "LocalModel", "PlanningModel"]
+
+
+@runtime_checkable
+class LocalModel(Protocol):
+    """A model frozen at one control step (batched over a leading axis of N plan steps).
+
+    ``u_s`` is its static input (n_u,) (NaN where it has none): the input that holds r = 0.
+    """
+
+    u_s: np.ndarray
+
+    def rhs(self, r: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """dr/dt for r (N, d) under the total physical input u (N, n_u)."""
+
+    def step(self, r: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+        """r after h [s] with u held."""
+
+    def linearise(self, r_ref: np.ndarray, u_ref: np.ndarray) -> Linearisation:
+        """The continuous-time affine model (A, B, c, H, g) at each (r_k, u_k)."""
+
+
+@runtime_checkable
+class PlanningModel(Protocol):
+    """A reduced model the MPC core can plan with.
+
+    Attributes:
+        robot: the robot it was built for (``EpisodeSpec.robot_name``).
+        dt: the control period it was built at [s].
+        n_u, n_w, dim: inputs, workspace dimension, reduced dimension d.
+        n_history: samples of ``info["observable"]`` the core keeps (oldest first).
+        variant: a short label (leaderboard names, e.g. "adiabatic", "koopman").
+        privileged: whether :meth:`localise` reads the simulator (``spec.robot``).
+    """
+
+    robot: str
+    dt: float
+    n_u: int
+    n_w: int
+    dim: int
+    n_history: int
+    variant: str
+    privileged: bool
+
+    def check(self, spec) -> None:
+        """Raise ``ValueError`` if the model does not fit the episode's robot and env."""
+
+    def localise(self, history: np.ndarray, spec) -> tuple[LocalModel, np.ndarray]:
+        """(the local model at the current observation, its reduced state r0 (d,))."""
+
+    def static_inputs(self, z: np.ndarray) -> np.ndarray | None:
+        """The learned static inputs (N, n_u) whose static tips are the targets z (N, n_w)
+        (NaN where unknown), or ``None`` if the model has no static map."""

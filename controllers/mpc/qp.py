@@ -1,0 +1,247 @@
+"""The convex subproblem of the MPC core (one per episode), in two backends.
+
+Variables: the plan r_1..r_N (d each), the scaled inputs v_1..v_N in [-1, 1] (u = u_c + S v),
+the trust-region slack s >= 0 and, with obstacles, one obstacle slack 0 <= sigma <=
+sigma_max (0: hard constraints; a large bound: soft, penalised by omega_o sigma). The data
+of a solve (dict ``q``): A, B, c (backward-Euler dynamics, (N, d, d), (N, d, n_u), (N, d)),
+H, g (the weighted output map, (N, w, d), (N, w)), r0, rc (the reference plan), delta,
+omega, ur (the input-cost offset), v_prev (the last applied input, scaled), x0 (a warm
+start) and, with obstacles, Ao, bo, omega_o, sigma_max.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+# OSQP's infinity: a bound at or above it is no bound
+INF = 1e30
+
+
+class QPSolution(NamedTuple):
+    """One solved subproblem: plan r (N + 1, d) from r0, scaled inputs v (N, n_u), the
+    cost J, the trust-region slack s and the obstacle slack sigma (0 without obstacles)."""
+
+    r: np.ndarray
+    v: np.ndarray
+    J: float
+    slack: float
+    sigma: float
+
+
+def weight_root(w, n: int, what: str) -> np.ndarray:
+    """L with L^T L = W, for a weight given as a scalar, a diagonal (n,) or a matrix (n, n)."""
+    w = np.asarray(w, float)
+    if w.ndim == 0:
+        w = np.full(n, float(w))
+    if w.ndim == 1:
+        if w.shape != (n,) or np.any(w < 0):
+            raise ValueError(f"{what} must be >= 0, a scalar or {n} diagonal entries, got {w}")
+        return np.diag(np.sqrt(w))
+    if w.shape != (n, n) or not np.allclose(w, w.T):
+        raise ValueError(f"{what} must be a symmetric ({n}, {n}) matrix, got shape {w.shape}")
+    vals, vecs = np.linalg.eigh(w)
+    if vals.min() < -1e-12 * max(1.0, vals.max()):
+        raise ValueError(f"{what} must be positive semi-definite")
+    return (vecs * np.sqrt(np.clip(vals, 0.0, None))).T
+
+
+class CvxpyQP:
+    """The convex subproblem as one cvxpy problem with Parameters (built once per episode)."""
+
+    def __init__(self, N, d, n_u, w, LrS, Ldu, solver, opts, n_o: int = 0):
+        import cvxpy as cp            # only this backend needs it (import takes ~1 s)
+        self.cp = cp
+        r = cp.Variable((N + 1, d), name="r")
+        v = cp.Variable((N, n_u), name="v")
+        s = cp.Variable(nonneg=True, name="slack")
+        # per-step blocks stacked into a few Parameters (each assignment costs cvxpy time)
+        P = {"A": cp.Parameter((N * d, d), name="A_d"), "B": cp.Parameter((N * d, n_u), name="B_d"),
+             "c": cp.Parameter((N, d), name="c_d"), "H": cp.Parameter((N * w, d), name="H"),
+             "g": cp.Parameter((N, w), name="g"),
+             "r0": cp.Parameter(d, name="r0"), "rc": cp.Parameter((N, d), name="rc"),
+             "delta": cp.Parameter(nonneg=True, name="delta"),
+             "omega": cp.Parameter(nonneg=True, name="omega"),
+             "ur": cp.Parameter((N, n_u), name="ur"), "v_prev": cp.Parameter(n_u, name="v_prev")}
+        rate = bool(np.any(Ldu != 0))
+        cost, cons = 0, [r[0] == P["r0"], v >= -1, v <= 1,
+                         cp.abs(r[1:] - P["rc"]) <= P["delta"] + s]
+        for k in range(N):
+            bd, bw = slice(k * d, (k + 1) * d), slice(k * w, (k + 1) * w)
+            cons.append(r[k + 1] == P["A"][bd] @ r[k] + P["B"][bd] @ v[k] + P["c"][k])
+            cost += cp.sum_squares(P["H"][bw] @ r[k + 1] + P["g"][k])
+            cost += cp.sum_squares(LrS @ v[k] + P["ur"][k])
+            if rate:
+                cost += cp.sum_squares(Ldu @ (v[k] - (v[k - 1] if k else P["v_prev"])))
+        cost += P["omega"] * s
+        self.n_o = n_o
+        if n_o:        # linearised obstacles a^T r_k + sigma >= b, 0 <= sigma <= sigma_max
+            sigma = cp.Variable(nonneg=True, name="sigma")
+            P["Ao"] = cp.Parameter((N * n_o, d), name="Ao")
+            P["bo"] = cp.Parameter((N, n_o), name="bo")
+            P["omega_o"] = cp.Parameter(nonneg=True, name="omega_o")
+            P["sigma_max"] = cp.Parameter(nonneg=True, name="sigma_max")
+            for k in range(N):
+                cons.append(P["Ao"][k * n_o:(k + 1) * n_o] @ r[k + 1] + sigma >= P["bo"][k])
+            cons.append(sigma <= P["sigma_max"])
+            cost += P["omega_o"] * sigma
+            self.sigma = sigma
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+        if not self.prob.is_dcp(dpp=True):
+            raise RuntimeError("internal: the MPC subproblem is not DPP")
+        self.r, self.v, self.s, self.P = r, v, s, P
+        self.solver, self.opts = solver, opts
+
+    def solve(self, q):
+        P, cp = self.P, self.cp
+        P["A"].value = q["A"].reshape(-1, q["A"].shape[-1])
+        P["B"].value = q["B"].reshape(-1, q["B"].shape[-1])
+        P["H"].value = q["H"].reshape(-1, q["H"].shape[-1])
+        for k in ("c", "g", "r0", "rc", "delta", "omega", "ur", "v_prev"):
+            P[k].value = q[k]
+        if self.n_o:
+            P["Ao"].value = q["Ao"].reshape(-1, q["Ao"].shape[-1])
+            P["bo"].value, P["omega_o"].value = q["bo"], q["omega_o"]
+            P["sigma_max"].value = min(q["sigma_max"], INF)
+        try:
+            J = self.prob.solve(solver=self.solver, **self.opts)
+        except cp.SolverError:
+            return None
+        if self.prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.v.value is None:
+            return None
+        sigma = float(self.sigma.value) if self.n_o else 0.0
+        return QPSolution(self.r.value.copy(), self.v.value.copy(), float(J),
+                          float(self.s.value), sigma)
+
+
+class DirectQP:
+    """The same subproblem assembled for OSQP directly on a fixed sparsity pattern: a solve
+    is a data update (``Px``, ``Ax``, ``q``, ``l``, ``u``) and a warm-started OSQP call,
+    without cvxpy's per-solve canonicalisation (a few ms).
+
+    x = (r_1..r_N, v_1..v_N, s[, sigma]); cost 1/2 x^T P x + q^T x + const, equal to the
+    cvxpy one. ``n_o`` linearised obstacle rows per step share the slack sigma.
+    """
+
+    def __init__(self, N, d, n_u, w, LrS, Ldu, opts, n_o: int = 0):
+        import osqp
+        from scipy import sparse
+        self.N, self.d, self.n_u, self.n_o = N, d, n_u, n_o
+        nr, nv = N * d, N * n_u
+        self.i_s = nr + nv                        # trust-region slack
+        self.i_o = nr + nv + 1                    # obstacle slack (if any)
+        self.n = n = nr + nv + 1 + (1 if n_o else 0)
+        self.ir = lambda k: slice(k * d, (k + 1) * d)                 # r_{k+1}
+        self.iv = lambda k: slice(nr + k * n_u, nr + (k + 1) * n_u)    # v_{k+1}
+        # constant input part of the cost: ||G v + ur||^2 + ||L (D v - e)||^2
+        G = np.kron(np.eye(N), LrS)
+        D = np.eye(nv) - np.eye(nv, k=-n_u)
+        LD = np.kron(np.eye(N), Ldu) @ D
+        self.G, self.LD, self.Ldu = G, LD, Ldu
+        Pm = np.zeros((n, n), bool)
+        for k in range(N):
+            Pm[self.ir(k), self.ir(k)] = True
+        Pm[nr:nr + nv, nr:nr + nv] = True
+        self.P_v = 2.0 * (G.T @ G + LD.T @ LD)
+        # rows: dynamics (N d), input box (N n_u), trust region (2 N d), s >= 0,
+        # obstacles (N n_o), sigma >= 0
+        no = N * n_o
+        m = nr + nv + 2 * nr + 1 + (no + 1 if n_o else 0)
+        Am = np.zeros((m, n), bool)
+        A0 = np.zeros((m, n))
+        for k in range(N):
+            rows = slice(k * d, (k + 1) * d)
+            Am[rows, self.ir(k)] = True
+            if k:
+                Am[rows, self.ir(k - 1)] = True
+            Am[rows, self.iv(k)] = True
+        A0[nr:nr + nv, nr:nr + nv] = np.eye(nv)
+        t0, t1 = nr + nv, nr + nv + nr
+        self.t0 = t0
+        A0[t0:t1, :nr] = np.eye(nr)
+        A0[t0:t1, self.i_s] = -1.0                      # r - s <= rc + delta
+        A0[t1:t1 + nr, :nr] = np.eye(nr)
+        A0[t1:t1 + nr, self.i_s] = 1.0                  # r + s >= rc - delta
+        A0[t1 + nr, self.i_s] = 1.0                     # s >= 0
+        l0 = [np.zeros(nr), -np.ones(nv), np.full(nr, -np.inf), np.zeros(nr), [0.0]]
+        u0 = [np.zeros(nr), np.ones(nv), np.zeros(nr), np.full(nr, np.inf), [np.inf]]
+        if n_o:
+            self.o0 = o0 = t1 + nr + 1
+            for k in range(N):
+                Am[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = True
+            A0[o0:o0 + no, self.i_o] = 1.0              # a^T r + sigma >= b
+            A0[o0 + no, self.i_o] = 1.0                 # 0 <= sigma <= sigma_max
+            l0 += [np.zeros(no), [0.0]]
+            u0 += [np.full(no, np.inf), [np.inf]]
+        Am |= A0 != 0
+        self.A0, self.m = A0, m
+        self.P_idx = self._pattern(np.triu(Pm))
+        self.A_idx = self._pattern(Am)
+        self.l0, self.u0 = np.concatenate(l0), np.concatenate(u0)
+        self.osqp, self.sparse, self.opts = osqp, sparse, opts
+        self.solver = None
+
+    def _pattern(self, mask):
+        """(rows, cols, indptr) of a boolean mask in CSC order."""
+        cols, rows = np.nonzero(mask.T)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=mask.shape[1]))])
+        return rows, cols, indptr
+
+    def _csc(self, dense, idx):
+        rows, cols, indptr = idx
+        return self.sparse.csc_matrix((dense[rows, cols], rows, indptr), shape=dense.shape)
+
+    def solve(self, q):
+        N, d, nr, nv = self.N, self.d, self.N * self.d, self.N * self.n_u
+        n = self.n
+        P = np.zeros((n, n))
+        qv = np.zeros(n)
+        const = float(np.sum(q["g"] ** 2) + np.sum(q["ur"] ** 2))
+        for k in range(N):
+            H, g = q["H"][k], q["g"][k]
+            P[self.ir(k), self.ir(k)] = 2.0 * H.T @ H
+            qv[self.ir(k)] = 2.0 * H.T @ g
+        P[nr:nr + nv, nr:nr + nv] = self.P_v
+        e = np.zeros(self.LD.shape[0])
+        e[:self.n_u] = self.Ldu @ q["v_prev"]          # L (D v - e), e = (L v_0, 0, ...)
+        qv[nr:nr + nv] = 2.0 * (self.G.T @ q["ur"].reshape(-1) - self.LD.T @ e)
+        const += float(e @ e)
+        qv[self.i_s] = q["omega"]
+        A = self.A0.copy()
+        l, u = self.l0.copy(), self.u0.copy()
+        beq = q["c"].copy()
+        beq[0] += q["A"][0] @ q["r0"]
+        for k in range(N):
+            rows = slice(k * d, (k + 1) * d)
+            A[rows, self.ir(k)] = np.eye(d)
+            if k:
+                A[rows, self.ir(k - 1)] = -q["A"][k]
+            A[rows, self.iv(k)] = -q["B"][k]
+        l[:nr] = u[:nr] = beq.reshape(-1)
+        rc = q["rc"].reshape(-1)
+        t0 = self.t0
+        u[t0:t0 + nr] = rc + q["delta"]
+        l[t0 + nr:t0 + 2 * nr] = rc - q["delta"]
+        if self.n_o:
+            qv[self.i_o] = q["omega_o"]
+            o0, n_o = self.o0, self.n_o
+            for k in range(N):
+                A[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = q["Ao"][k]
+            l[o0:o0 + N * n_o] = q["bo"].reshape(-1)
+            u[o0 + N * n_o] = min(q["sigma_max"], INF)
+        Ps, As = self._csc(np.triu(P), self.P_idx), self._csc(A, self.A_idx)
+        if self.solver is None:
+            self.solver = self.osqp.OSQP()
+            self.solver.setup(Ps, qv, As, l, u, verbose=False, **self.opts)
+        else:
+            self.solver.update(q=qv, l=l, u=u, Px=Ps.data, Ax=As.data)
+        if q.get("x0") is not None:
+            self.solver.warm_start(x=np.concatenate([q["x0"], np.zeros(n - nr - nv)]))
+        res = self.solver.solve(raise_error=False)
+        if res.info.status_val not in (1, 2) or res.x is None or not np.all(np.isfinite(res.x)):
+            return None
+        x = res.x
+        r = np.vstack([q["r0"], x[:nr].reshape(N, d)])
+        return QPSolution(r, x[nr:nr + nv].reshape(N, self.n_u), float(res.info.obj_val + const),
+                          float(max(x[self.i_s], 0.0)),
+                          float(max(x[self.i_o], 0.0)) if self.n_o else 0.0)

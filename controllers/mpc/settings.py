@@ -1,0 +1,76 @@
+"""The one table of closed-loop settings: (robot, task family, preset) -> model and MPC settings.
+
+Every MPC entry of the leaderboard, every benchmark and :func:`controllers.pretrained_mpc`
+take their settings from :data:`TABLE` through :func:`closed_loop`. Task families:
+"free" (no workspace constraints) and "obstacles" (spherical obstacles), as the paper
+distinguishes them (a 0.02 s horizon without constraints, 0.05 s with). Presets:
+
+- "paper": the seed's settings (section 5: trunk Qz = I, Ru = 1e-3 I; short arm horizon
+  0.1 s, Qz = 10 I, Ru = 0.8 I; long arm horizon 0.1 s, Qz = 100 I, Ru = 0.5 I);
+- "tuned": chosen by the recorded sweep on the robots' random-target tasks
+  (``python benchmarks/mpc_sweep.py``), never on the evaluation tracks; the same
+  protocol and the same settings for every model variant of a robot.
+
+``recipe`` and ``interpolation`` name the shipped aSSM model the row is for
+(``controllers.load_pretrained``); a baseline on the MPC core takes the row's
+:class:`~controllers.mpc.controller.MPCSettings` (its horizon and weights) unchanged.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .controller import MPCSettings
+
+FAMILIES = ("free", "obstacles")
+PRESETS = ("tuned", "paper")
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """One row: the shipped aSSM model and the MPC settings for a (robot, family, preset)."""
+
+    recipe: str
+    interpolation: str
+    settings: MPCSettings
+
+
+def _s(**flat) -> MPCSettings:
+    return MPCSettings().replace(**flat)
+
+
+TABLE: dict[tuple[str, str, str], ClosedLoop] = {
+    # the pendulum (no paper setting): its 2D SSM moves the tip along one mode shape within
+    # a horizon, so the learned static map carries the rest (input_cost="target")
+    ("double_pendulum", "free", "tuned"): ClosedLoop(
+        "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
+    ("double_pendulum", "free", "paper"): ClosedLoop(
+        "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
+    ("trunk", "free", "tuned"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-5)),
+    ("trunk", "obstacles", "tuned"): ClosedLoop(
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, obstacle_margin=0.2)),
+    ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
+    ("trunk", "obstacles", "paper"): ClosedLoop(
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
+    ("short_arm", "free", "tuned"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=1e-5)),
+    ("short_arm", "free", "paper"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8)),
+    ("long_arm", "free", "tuned"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-3)),
+    ("long_arm", "free", "paper"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5)),
+}
+
+
+def task_family(task) -> str:
+    """ "obstacles" for a task with obstacles, else "free"."""
+    return "obstacles" if tuple(task.obstacles) else "free"
+
+
+def closed_loop(robot: str, family: str = "free", preset: str = "tuned") -> ClosedLoop:
+    """The row for ``robot``; a robot without an "obstacles" row uses its "free" one."""
+    if family not in FAMILIES:
+        raise ValueError(f"family must be one of {FAMILIES}, got {family!r}")
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {PRESETS}, got {preset!r}")
+    for key in ((robot, family, preset), (robot, "free", preset)):
+        if key in TABLE:
+            return TABLE[key]
+    robots = sorted({r for r, _, _ in TABLE})
+    raise KeyError(f"no closed-loop settings for robot {robot!r}; known: {robots}")

@@ -1,0 +1,137 @@
+"""The model-agnostic MPC core: settings, the refactor's equivalence, hard obstacles, robustness."""
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import assm_gym  # noqa: F401
+from assm_gym.tasks import Figure8, PerlinBox, Sphere
+from controllers import load_pretrained, run_episode
+from controllers.assm_mpc import ASSMMPC, SSMPlanningModel, pretrained_mpc
+from controllers.base import EpisodeSpec
+from controllers.mpc import MPC, MPCSettings, closed_loop
+from controllers.mpc.qp import DirectQP
+
+PENDULUM = "assm_gym/DoublePendulum-Track-v0"
+REFERENCE = "tests/data/mpc_reference_inputs.npz"
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return load_pretrained("double_pendulum", "adiabatic", "qpr")
+
+
+def _inputs(mpc, env_id, n, task=None):
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=0, options={"task": task} if task is not None else None)
+    mpc.reset(EpisodeSpec.from_env(env, False))
+    us = []
+    for _ in range(n):
+        us.append(mpc.act(obs, info))
+        obs, *_, info = env.step(us[-1])
+    env.close()
+    return np.array(us)
+
+
+@dataclass(frozen=True)
+class _Figure8AllAxes(Figure8):
+    """The figure-8 scored in x, y and z, as the pre-refactor MPC tracked it."""
+
+    scored_axes = None
+
+
+def test_core_reproduces_the_pre_refactor_mpc():
+    """Inputs recorded from the monolithic aSSM MPC (commit 713bd47) on the same episodes."""
+    ref = np.load(REFERENCE)
+    cases = {
+        "pend": (pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, None),
+        "pend_cvxpy": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", backend="cvxpy"),
+                       PENDULUM, None),
+        "fig8": (pretrained_mpc("trunk_5d", "adiabatic", "midw"), "assm_gym/Trunk-Figure8-v0",
+                 _Figure8AllAxes()),
+        "pacobs": (pretrained_mpc("trunk_5d", "adiabatic", "midw", horizon=5, obstacle_mode="soft",
+                                  obstacle_margin=0.0), "assm_gym/Trunk-PacmanObstacles-v0", None),
+    }
+    for key, (mpc, env_id, task) in cases.items():
+        u = _inputs(mpc, env_id, len(ref[key]), task)
+        np.testing.assert_allclose(u, ref[key], rtol=0, atol=1e-9, err_msg=key)
+
+
+def test_settings_group_and_flat_names():
+    s = MPCSettings().replace(horizon=7, Ru=1e-4, first_iters=3, obstacle_mode="soft")
+    assert (s.cost.horizon, s.cost.Ru, s.scp.first_iters, s.obstacles.obstacle_mode) == (7, 1e-4, 3, "soft")
+    assert s.flat()["horizon"] == 7 and MPCSettings().cost.horizon == 2
+    with pytest.raises(TypeError, match="unknown MPC setting 'horizn'"):
+        MPCSettings().replace(horizn=3)
+    with pytest.raises(TypeError, match="PlanningModel"):
+        MPC(object())
+    with pytest.raises(ValueError, match="obstacle_mode"):
+        MPC(SSMPlanningModel(load_pretrained("double_pendulum", "zeroth")), obstacle_mode="x")
+    # the table: the obstacles family falls back to free where a robot has no such row
+    assert closed_loop("short_arm", "obstacles") is closed_loop("short_arm", "free")
+    assert closed_loop("trunk", "obstacles").settings.cost.horizon == 5
+    with pytest.raises(KeyError, match="known"):
+        closed_loop("octopus")
+
+
+def test_every_ssm_variant_is_a_planning_model():
+    for v in ("adiabatic", "first", "zeroth"):
+        mpc = ASSMMPC(load_pretrained("trunk_5d", v, "midw"))
+        assert mpc.name == {"adiabatic": "assm-mpc"}.get(v, f"assm-mpc-{v}")
+        assert mpc.model.n_w == 3 and mpc.model.n_u == 8 and not mpc.privileged
+
+
+@dataclass(frozen=True)
+class _SphereOnTrack(PerlinBox):
+    """The pendulum track with a sphere of 0.03 rad on it at 60% of the episode."""
+
+    @property
+    def obstacles(self):
+        return (Sphere(tuple(float(x) for x in self(0.6 * self.duration)), 0.03),)
+
+
+def test_hard_obstacles_keep_the_tip_out(pendulum):
+    task = {"task": _SphereOnTrack(period=3.0)}
+    kw = dict(closed_loop("double_pendulum").settings.flat())
+    run = {mode: run_episode(MPC(SSMPlanningModel(pendulum), **{**kw, **extra}), PENDULUM,
+                             seed=0, options=task).metrics
+           for mode, extra in {"free": {"obstacles": False},
+                               "hard": {"obstacle_mode": "hard", "obstacle_margin": 0.005}}.items()}
+    assert run["free"]["max_violation"] > 0.01            # the unconstrained tip goes through
+    assert run["hard"]["max_violation"] < 0.1 * run["free"]["max_violation"]
+    assert run["hard"]["solver_failures"] == 0
+
+
+def test_a_failed_qp_gives_a_bounded_input_and_is_counted(pendulum, monkeypatch):
+    mpc = MPC(SSMPlanningModel(pendulum), closed_loop("double_pendulum").settings)
+    calls = {"n": 0}
+    real = DirectQP.solve
+
+    def flaky(self, q):
+        calls["n"] += 1
+        if calls["n"] % 3 == 0:
+            raise ValueError("forced solver fault")
+        if calls["n"] % 3 == 1:
+            return None                                 # a solver that gave up
+        return real(self, q)
+
+    monkeypatch.setattr(DirectQP, "solve", flaky)
+    r = run_episode(mpc, PENDULUM, seed=0, options={"task": PerlinBox(period=1.0)})
+    assert r.metrics["solver_failures"] > 0
+    assert r.metrics["solver_failures"] == mpc.stats["failed"]
+    lo, hi = mpc.spec.u_low, mpc.spec.u_high
+    assert np.all(np.isfinite(r.inputs)) and np.all(r.inputs >= lo) and np.all(r.inputs <= hi)
+
+
+def test_the_figure8_is_scored_and_planned_in_x_y():
+    task = Figure8()
+    assert task.scored_axes == (0, 1)
+    from assm_gym.metrics import tracking_metrics
+    t = np.linspace(0, task.duration, 101)
+    g = task(t)
+    lifted = g + np.array([0.0, 0.0, 7.0])           # 7 mm off in z only
+    m = tracking_metrics(t, lifted, g, task, 2.0, 1.0)
+    assert m["ise"] == 0.0 and m["tube_fraction"] == 1.0
+    full = tracking_metrics(t, lifted, g, _Figure8AllAxes(), 2.0, 1.0)
+    assert full["ise"] == pytest.approx(49.0 * task.duration)
