@@ -45,7 +45,7 @@ class Task:
     name = "task"
     robot = "robot"       # name of the robot this task is written for
     units = ""            # workspace units of Gamma
-    scored_axes: tuple[int, ...] | None = None
+    scored_axes = None    # workspace axes the scores use (None: all)
     duration: float = field(init=False, default=0.0)
 
     # -- the contract -----------------------------------------------------------

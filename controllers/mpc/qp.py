@@ -180,6 +180,7 @@ class DirectQP:
         self.l0, self.u0 = np.concatenate(l0), np.concatenate(u0)
         self.osqp, self.sparse, self.opts = osqp, sparse, opts
         self.solver = None
+        self.fallbacks = 0          # solves OSQP did not finish, handed to Clarabel
 
     def _pattern(self, mask):
         """(rows, cols, indptr) of a boolean mask in CSC order."""
@@ -238,10 +239,40 @@ class DirectQP:
         if q.get("x0") is not None:
             self.solver.warm_start(x=np.concatenate([q["x0"], np.zeros(n - nr - nv)]))
         res = self.solver.solve(raise_error=False)
-        if res.info.status_val not in (1, 2) or res.x is None or not np.all(np.isfinite(res.x)):
-            return None
-        x = res.x
+        if res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x)):
+            x, obj = res.x, res.info.obj_val
+        else:
+            # ADMM can stall on these problems (large dual values from the slack penalties):
+            # the same data once more by Clarabel's interior point
+            self.fallbacks += 1
+            sol = interior_point(Ps, qv, As, l, u)
+            if sol is None:
+                return None
+            x, obj = sol
         r = np.vstack([q["r0"], x[:nr].reshape(N, d)])
-        return QPSolution(r, x[nr:nr + nv].reshape(N, self.n_u), float(res.info.obj_val + const),
+        return QPSolution(r, x[nr:nr + nv].reshape(N, self.n_u), float(obj + const),
                           float(max(x[self.i_s], 0.0)),
                           float(max(x[self.i_o], 0.0)) if self.n_o else 0.0)
+
+
+def interior_point(P, q, A, l, u):
+    """min 1/2 x^T P x + q^T x s.t. l <= A x <= u (P upper triangular, CSC) by Clarabel;
+    (x, objective) or None if it does not solve."""
+    import clarabel
+    from scipy import sparse
+    finite_l, finite_u = np.abs(l) < INF, np.abs(u) < INF
+    eq = finite_l & finite_u & (l == u)
+    up, lo = finite_u & ~eq, finite_l & ~eq
+    A = sparse.csr_matrix(A)
+    G = sparse.vstack([A[eq], A[up], -A[lo]]).tocsc()
+    b = np.concatenate([u[eq], u[up], -l[lo]])
+    cones = [clarabel.ZeroConeT(int(eq.sum())), clarabel.NonnegativeConeT(int(up.sum() + lo.sum()))]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    sol = clarabel.DefaultSolver(sparse.csc_matrix(P), np.asarray(q, float), G, b, cones,
+                                 settings).solve()
+    ok = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
+    x = np.asarray(sol.x, float)
+    if sol.status not in ok or not np.all(np.isfinite(x)):
+        return None
+    return x, float(sol.obj_val)
