@@ -188,9 +188,9 @@ class DirectQP:
         indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=mask.shape[1]))])
         return rows, cols, indptr
 
-    def _csc(self, dense, idx):
-        rows, cols, indptr = idx
-        return self.sparse.csc_matrix((dense[rows, cols], rows, indptr), shape=dense.shape)
+    def _csc(self, data, idx, shape):
+        rows, _, indptr = idx
+        return self.sparse.csc_matrix((data, rows, indptr), shape=shape)
 
     def solve(self, q):
         N, d, nr, nv = self.N, self.d, self.N * self.d, self.N * self.n_u
@@ -230,12 +230,14 @@ class DirectQP:
                 A[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = q["Ao"][k]
             l[o0:o0 + N * n_o] = q["bo"].reshape(-1)
             u[o0 + N * n_o] = min(q["sigma_max"], INF)
-        Ps, As = self._csc(np.triu(P), self.P_idx), self._csc(A, self.A_idx)
+        # the nonzeros in CSC order, read straight off the dense blocks (P's pattern is upper)
+        Px, Ax = P[self.P_idx[0], self.P_idx[1]], A[self.A_idx[0], self.A_idx[1]]
         if self.solver is None:
             self.solver = self.osqp.OSQP()
-            self.solver.setup(Ps, qv, As, l, u, verbose=False, **self.opts)
+            self.solver.setup(self._csc(Px, self.P_idx, P.shape), qv,
+                              self._csc(Ax, self.A_idx, A.shape), l, u, verbose=False, **self.opts)
         else:
-            self.solver.update(q=qv, l=l, u=u, Px=Ps.data, Ax=As.data)
+            self.solver.update(q=qv, l=l, u=u, Px=Px, Ax=Ax)
         if q.get("x0") is not None:
             self.solver.warm_start(x=np.concatenate([q["x0"], np.zeros(n - nr - nv)]))
         res = self.solver.solve(raise_error=False)
@@ -245,7 +247,8 @@ class DirectQP:
             # ADMM can stall on these problems (large dual values from the slack penalties):
             # the same data once more by Clarabel's interior point
             self.fallbacks += 1
-            sol = interior_point(Ps, qv, As, l, u)
+            sol = interior_point(self._csc(Px, self.P_idx, P.shape), qv,
+                                 self._csc(Ax, self.A_idx, A.shape), l, u)
             if sol is None:
                 return None
             x, obj = sol
