@@ -35,6 +35,7 @@ from .model import PlanningModel
 from .qp import INF, CvxpyQP, DirectQP, weight_root
 
 INPUT_COSTS = ("total", "static", "target")
+DATA_LIMIT = 1e12     # largest |entry| of a subproblem's data (NaN compares False)
 
 
 @dataclass(frozen=True)
@@ -257,7 +258,8 @@ class MPC(Controller):
         BdS = Bd * self._S
         Hq = np.einsum("ij,njk->nik", self._Lq, lin.H)
         gq = (lin.g - gamma) @ self._Lq.T
-        if not all(np.all(np.isfinite(a)) for a in (Ad, BdS, cd, Hq, gq, r0, r_ref)):
+        # a diverging local model gives finite but absurd data that overflows in the QP
+        if not all(np.all(np.abs(a) < DATA_LIMIT) for a in (Ad, BdS, cd, Hq, gq, r0, r_ref)):
             return None
         cost = self.settings.cost.input_cost
         if cost == "total":
