@@ -20,7 +20,7 @@ test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
 
 leaderboard: $(VENV)/.installed
-	$(VENV)/bin/assm-leaderboard --n-jobs 2
+	$(VENV)/bin/assm-leaderboard --quick --n-jobs 2
 
 clean:
 	rm -rf $(VENV) build *.egg-info

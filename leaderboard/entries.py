@@ -1,20 +1,60 @@
-"""The table of leaderboard entries: controller name -> (factory, env ids it runs on).
+"""The table of leaderboard entries, the paper's feedback noise per env, and ``--quick``.
 
-A factory takes the env id and returns a fresh Controller (built inside the worker
-process, so entries need not pickle). :data:`REFERENCE` names, per env, the controller
-whose ISE is the denominator of the relative ISE.
+An :class:`Entry` is one competitor: a name, a factory ``factory(env_id) -> Controller``
+(called inside the worker, so the controller itself need not pickle), the env ids it
+runs on, whether it reads the simulator, its training budget and a family label.
+Adding a competitor is one line in :data:`ENTRIES`.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 from controllers import Controller, QuasiStaticPD, ZeroInput, pretrained_mpc
+from controllers.ssm.pretrained import pretrained_path
 
 PENDULUM = ("assm_gym/DoublePendulum-Track-v0",)
 ARMS = ("assm_gym/ShortArm-Trifolium-v0", "assm_gym/LongArm-Spiral-v0")
 TRUNK = ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-SphericalRandom-v0",
          "assm_gym/Trunk-SphericalRandomFast-v0", "assm_gym/Trunk-Pacman-v0",
          "assm_gym/Trunk-PacmanObstacles-v0")
+TRACKS = PENDULUM + ARMS + TRUNK
+
+# the references of the relative ISE: the aSSM (the paper's convention) and zero input
+REFERENCE = "assm-mpc"
+ZERO = "zero-input"
+
+# env id -> the paper's feedback-noise bound [workspace units]; the env widens the tube
+# by the bound (short arm: 1 cm, tube 15 -> 16 cm; long arm: 10 mm, tube 17.5 -> 18.5 cm;
+# the paper ran no noise on the trunk or the pendulum)
+NOISE: dict[str, float] = {"assm_gym/ShortArm-Trifolium-v0": 0.01,
+                           "assm_gym/LongArm-Spiral-v0": 0.01}
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One competitor of the leaderboard.
+
+    Attributes:
+        name: the row label (``controller`` column).
+        factory: ``factory(env_id) -> Controller``, a fresh controller per episode.
+        envs: the env ids it runs on.
+        privileged: whether it reads the simulator (marked in the tables).
+        budget: its training budget in words (``None``: nothing trained).
+        family: a group label (``"aSSM"``, ``"baseline"``, ``"linear"``, ``"RL"``).
+        models: ``models(env_id) -> paths`` of the files it loads, hashed into the cache
+            key; ``None`` hashes every shipped model file.
+    """
+
+    name: str
+    factory: Callable[[str], Controller]
+    envs: tuple[str, ...]
+    privileged: bool = False
+    budget: str | None = None
+    family: str = "baseline"
+    models: Callable[[str], list[Path]] | None = None
+
 
 # env id -> (shipped model recipe, variant, interpolation, settings over the robot's
 # PRESETS) of the aSSM MPC entries: the envs it was checked on in closed loop
@@ -23,6 +63,7 @@ _RECIPE = {"assm_gym/DoublePendulum-Track-v0": ("double_pendulum", "adiabatic", 
            # the paper's 0.05 s horizon with obstacles
            "assm_gym/Trunk-PacmanObstacles-v0": ("trunk_5d", "adiabatic", "midw", {"horizon": 5}),
            "assm_gym/ShortArm-Trifolium-v0": ("short_arm_4d", "adiabatic", "qpr", {})}
+_PROBING = "probing preset (<= 15 min, 2 cores)"  # controllers/ssm/probing.py PRESETS
 
 
 def _assm_mpc(env_id: str, variant: str | None = None) -> Controller:
@@ -30,33 +71,49 @@ def _assm_mpc(env_id: str, variant: str | None = None) -> Controller:
     return pretrained_mpc(recipe, variant or default, interpolation, **settings)
 
 
-ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
-    "zero-input": (lambda env_id: ZeroInput(), PENDULUM + ARMS + TRUNK),
+def _assm_files(variant: str | None = None) -> Callable[[str], list[Path]]:
+    def files(env_id: str) -> list[Path]:
+        recipe, default, interpolation, _ = _RECIPE[env_id]
+        return [pretrained_path(recipe, variant or default, interpolation)]
+    return files
+
+
+_ZEROTH_ENVS = PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-PacmanObstacles-v0")
+
+ENTRIES: dict[str, Entry] = {e.name: e for e in [
+    Entry("zero-input", lambda env_id: ZeroInput(), TRACKS, models=lambda env_id: []),
     # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
-    "quasi-static-pd": (lambda env_id: QuasiStaticPD(), PENDULUM + ARMS),
+    Entry("quasi-static-pd", lambda env_id: QuasiStaticPD(), PENDULUM + ARMS,
+          models=lambda env_id: []),
     # the aSSM MPC (controllers/assm_mpc.py, settings in its PRESETS) and its zeroth-order
     # approximation; checked in closed loop on these envs only
-    "assm-mpc": (lambda env_id: _assm_mpc(env_id), tuple(_RECIPE)),
-    "assm-mpc-zeroth": (lambda env_id: _assm_mpc(env_id, "zeroth"),
-                        PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-PacmanObstacles-v0")),
-}
+    Entry("assm-mpc", _assm_mpc, tuple(_RECIPE), budget=_PROBING, family="aSSM",
+          models=_assm_files()),
+    Entry("assm-mpc-zeroth", lambda env_id: _assm_mpc(env_id, "zeroth"), _ZEROTH_ENVS,
+          budget=_PROBING, family="aSSM", models=_assm_files("zeroth")),
+]}
 
-REFERENCE: dict[str, str] = {**{e: "quasi-static-pd" for e in PENDULUM + ARMS},
-                             **{e: "zero-input" for e in TRUNK}}
+# ``--quick`` (README's ``make leaderboard``): every entry on these envs, full-length
+# episodes, one seed, with and without the paper's noise where it has one
+QUICK_ENVS = ("assm_gym/DoublePendulum-Track-v0", "assm_gym/ShortArm-Trifolium-v0",
+              "assm_gym/LongArm-Spiral-v0", "assm_gym/Trunk-Figure8-v0",
+              "assm_gym/Trunk-PacmanObstacles-v0")
+QUICK_SEEDS = (0,)
+FULL_SEEDS = (0, 1, 2, 3, 4)
 
 
 def make_controller(name: str, env_id: str) -> Controller:
-    """A fresh controller ``name`` for ``env_id``; raises listing the valid names."""
+    """A fresh controller of entry ``name`` for ``env_id``; raises listing the valid names."""
     try:
-        factory, _ = ENTRIES[name]
+        entry = ENTRIES[name]
     except KeyError:
         raise KeyError(f"unknown controller {name!r}; valid: {sorted(ENTRIES)}") from None
-    return factory(env_id)
+    return entry.factory(env_id)
 
 
-def default_envs() -> list[str]:
+def default_envs(entries=None) -> list[str]:
     """Every env id some entry runs on, in table order."""
     seen: dict[str, None] = {}
-    for _, envs in ENTRIES.values():
-        seen.update(dict.fromkeys(envs))
+    for entry in (entries or ENTRIES.values()):
+        seen.update(dict.fromkeys(entry.envs))
     return list(seen)

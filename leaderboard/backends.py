@@ -1,0 +1,55 @@
+"""Where the episodes run: local processes (joblib) or a Dask distributed cluster.
+
+Each backend takes the jobs to run and yields ``(job, record)`` as episodes finish
+(in any order); the caller stores every record as it arrives, so an interrupted run
+keeps what finished. Workers only compute; nothing is written on them.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Iterator
+
+from .grid import Job, run_job
+
+BACKENDS = ("local", "dask")
+
+
+def _indexed(i: int, job: Job) -> tuple[int, dict]:
+    return i, run_job(job)
+
+
+def run_local(jobs: list[Job], n_jobs: int = 1) -> Iterator[tuple[Job, dict]]:
+    """Run ``jobs`` in ``n_jobs`` joblib (loky) processes; 1 runs them in this process."""
+    from joblib import Parallel, delayed
+
+    if not jobs:
+        return
+    parallel = Parallel(n_jobs=n_jobs, return_as="generator_unordered")
+    for i, record in parallel(delayed(_indexed)(i, job) for i, job in enumerate(jobs)):
+        yield jobs[i], record
+
+
+def run_dask(jobs: list[Job], scheduler: str) -> Iterator[tuple[Job, dict]]:
+    """Run ``jobs`` on the Dask cluster at ``scheduler`` (e.g. ``tcp://host:8786``).
+
+    The workers need this package installed (``pip install "assm-gym[dist]"``).
+    """
+    from distributed import Client, as_completed
+
+    if not jobs:
+        return
+    with Client(scheduler, set_as_default=False) as client:
+        futures = client.map(run_job, jobs, pure=False)
+        which = {f.key: job for f, job in zip(futures, jobs)}
+        try:
+            for future in as_completed(futures, loop=client.loop):
+                yield which[future.key], future.result()
+        finally:
+            client.cancel(futures)
+
+
+def run(jobs: list[Job], backend: str = "local", n_jobs: int = 1,
+        scheduler: str | None = None) -> Iterable[tuple[Job, dict]]:
+    """Dispatch to :func:`run_local` or :func:`run_dask`."""
+    if backend == "dask":
+        return run_dask(jobs, scheduler)
+    return run_local(jobs, n_jobs)

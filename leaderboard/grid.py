@@ -1,0 +1,90 @@
+"""The grid of episodes: one :class:`Job` per (entry, env, seed, noise) and the runner.
+
+:func:`run_job` runs in a worker (a joblib process or a Dask worker) and returns a
+plain, picklable record: the ``row`` of ``episodes.csv`` and the arrays the plots need.
+A controller that raises (a NaN action raises in the env) gives a row with status
+``error`` and the exception; a simulation that blows up gives status ``diverged``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers import run_episode
+
+from .entries import NOISE, Entry
+
+NOISE_LEVELS = ("none", "paper")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One episode to run. ``noise`` is the label, ``noise_bound`` the env's
+    ``feedback_noise`` [workspace units]; ``max_steps`` truncates the episode (None: the
+    task's duration)."""
+
+    entry: Entry
+    env_id: str
+    seed: int
+    noise: str
+    noise_bound: float
+    max_steps: int | None = None
+    key: str = field(default="", compare=False)
+
+    @property
+    def label(self) -> str:
+        return f"{self.entry.name} on {self.env_id.split('/')[-1]} (seed {self.seed}, noise {self.noise})"
+
+
+def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None) -> list[Job]:
+    """Every (entry, env, seed, noise) with env in the entry's envs; the paper's noise
+    only where :data:`NOISE` has a bound for the env."""
+    jobs = []
+    for env_id in envs:
+        for entry in entries:
+            if env_id not in entry.envs:
+                continue
+            for noise in noise_levels:
+                if noise == "paper" and env_id not in NOISE:
+                    continue
+                bound = NOISE[env_id] if noise == "paper" else 0.0
+                jobs += [Job(entry, env_id, int(s), noise, bound, max_steps) for s in seeds]
+    return jobs
+
+
+def _base_row(job: Job) -> dict:
+    return {"controller": job.entry.name, "family": job.entry.family, "env_id": job.env_id,
+            "seed": job.seed, "noise": job.noise, "noise_bound": job.noise_bound,
+            "privileged": job.entry.privileged, "training_budget": job.entry.budget or "",
+            "max_steps": job.max_steps if job.max_steps is not None else "",
+            "status": "ok", "error": ""}
+
+
+def run_job(job: Job) -> dict:
+    """Run one episode through the harness; never raises for a controller's failure."""
+    row = _base_row(job)
+    start = time.perf_counter()
+    env_kwargs = {"feedback_noise": job.noise_bound}
+    if job.max_steps is not None:
+        env_kwargs["max_episode_steps"] = job.max_steps
+    try:
+        result = run_episode(job.entry.factory(job.env_id), job.env_id, seed=job.seed,
+                             env_kwargs=env_kwargs)
+    except Exception as exc:  # the grid completes; the row says what went wrong
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}"[:500],
+                   wall_s=time.perf_counter() - start)
+        return {"row": row, "task": None, "tube_radius": None, "t": None, "tips": None,
+                "targets": None}
+    row.update({k: (float(v) if isinstance(v, (int, float, np.number, np.bool_)) else v)
+                for k, v in result.metrics.items()})
+    row["steps"] = len(result.inputs)
+    row["wall_s"] = time.perf_counter() - start
+    if result.diverged:
+        row.update(status="diverged", error="the simulation diverged")
+    elif not math.isfinite(row["ise"]):
+        row.update(status="error", error=f"non-finite ISE {row['ise']}")
+    return {"row": row, "task": result.task, "tube_radius": result.task.tube_radius + job.noise_bound,
+            "t": result.t, "tips": result.tips, "targets": result.targets}

@@ -1,0 +1,176 @@
+"""Tables: ``episodes.csv`` (one row per episode), ``leaderboard.csv`` (median and
+interquartile range over seeds per cell) and ``leaderboard.md`` (a table per track).
+
+The relative ISE of an episode is :func:`assm_gym.metrics.relative_ise` against the
+episode of the same env, seed and noise of ``assm-mpc`` (``relative_ise``, the paper's
+convention) and of ``zero-input`` (``relative_ise_zero``); NaN where that reference did
+not run or failed.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+
+import numpy as np
+
+from assm_gym.metrics import relative_ise
+
+from .entries import REFERENCE, ZERO
+
+EPISODE_COLUMNS = [
+    "controller", "family", "env_id", "seed", "noise", "noise_bound", "status", "error",
+    "ise", "relative_ise", "relative_ise_zero", "normalised_ise", "rmse", "violation_ratio",
+    "max_violation", "tube_fraction", "sync_tube_fraction", "solve_ms_median", "solve_ms_mean",
+    "solve_ms_p95", "n_clipped", "diverged", "completed", "steps", "max_steps", "privileged",
+    "training_budget", "wall_s"]
+# aggregated over seeds (median, q25, q75) where present
+METRICS = ["ise", "relative_ise", "relative_ise_zero", "normalised_ise", "rmse",
+           "violation_ratio", "max_violation", "tube_fraction", "sync_tube_fraction",
+           "solve_ms_median", "solve_ms_mean", "solve_ms_p95", "n_clipped", "completed"]
+CELL = ["env_id", "noise", "noise_bound", "controller", "family", "privileged",
+        "training_budget", "n_seeds", "n_ok", "errors"]
+
+
+def _cell(row) -> tuple:
+    return row["env_id"], row["noise"], row["max_steps"]
+
+
+def add_relative_ise(rows: list[dict]) -> list[dict]:
+    """Add ``relative_ise`` (to the aSSM) and ``relative_ise_zero`` to every row, in place."""
+    refs = {(name, _cell(r), r["seed"]): r["ise"] for r in rows for name in (REFERENCE, ZERO)
+            if r["controller"] == name and r["status"] == "ok"}
+    for r in rows:
+        for column, name in (("relative_ise", REFERENCE), ("relative_ise_zero", ZERO)):
+            ref = refs.get((name, _cell(r), r["seed"]))
+            ok = r["status"] == "ok" and ref is not None and ref > 0
+            r[column] = relative_ise(r["ise"], ref) if ok else math.nan
+    return rows
+
+
+def extra_metrics(rows: list[dict]) -> list[str]:
+    """Numeric columns the harness's metrics carry beyond :data:`EPISODE_COLUMNS`
+    (e.g. a controller's ``solver_failures`` or ``rejected`` counts)."""
+    seen = {k for r in rows for k, v in r.items()
+            if k not in EPISODE_COLUMNS and isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return sorted(seen)
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """One row per (env, noise, controller): median, q25 and q75 over the seeds whose
+    episode finished (status ok) of every metric; ``n_ok`` of ``n_seeds``."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["env_id"], r["noise"], r["controller"]), []).append(r)
+    metrics = METRICS + extra_metrics(rows)
+    cells = []
+    for (env_id, noise, name), rs in groups.items():
+        ok = [r for r in rs if r["status"] == "ok"]
+        cell = {"env_id": env_id, "noise": noise, "noise_bound": rs[0]["noise_bound"],
+                "controller": name, "family": rs[0]["family"], "privileged": rs[0]["privileged"],
+                "training_budget": rs[0]["training_budget"], "n_seeds": len(rs), "n_ok": len(ok),
+                "errors": "; ".join(sorted({r["error"] for r in rs if r["error"]}))[:300]}
+        for m in metrics:
+            v = np.array([r.get(m, math.nan) for r in ok], dtype=float)
+            v = v[np.isfinite(v)]
+            q = np.percentile(v, [50, 25, 75]) if v.size else [math.nan] * 3
+            cell.update({f"{m}_median": float(q[0]), f"{m}_q25": float(q[1]),
+                         f"{m}_q75": float(q[2])})
+        cells.append(cell)
+    cells.sort(key=lambda c: (c["env_id"], c["noise"] != "none", _rank_key(c)))
+    return cells
+
+
+def _rank_key(cell) -> tuple:
+    ise = cell["ise_median"]
+    return (not math.isfinite(ise), ise if math.isfinite(ise) else 0.0, cell["controller"])
+
+
+def to_csv(rows: list[dict], columns: list[str]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({c: _csv_value(r.get(c, "")) for c in columns})
+    return buf.getvalue()
+
+
+def _csv_value(v):
+    if isinstance(v, float):
+        return repr(v)  # round-trips exactly
+    return v
+
+
+def episode_columns(rows: list[dict]) -> list[str]:
+    return EPISODE_COLUMNS + extra_metrics(rows)
+
+
+def cell_columns(cells: list[dict]) -> list[str]:
+    metric_cols = [k for k in (cells[0] if cells else {}) if k not in CELL]
+    return CELL + metric_cols
+
+
+def _num(v: float) -> str:
+    if not math.isfinite(v):
+        return "-"
+    return f"{v:.3g}"
+
+
+def _spread(cell, m: str) -> str:
+    med, lo, hi = cell[f"{m}_median"], cell[f"{m}_q25"], cell[f"{m}_q75"]
+    if not math.isfinite(med):
+        return "-"
+    if cell["n_ok"] < 2 or np.isclose(lo, hi, rtol=1e-9, atol=0):
+        return _num(med)
+    return f"{_num(med)} [{_num(lo)}, {_num(hi)}]"
+
+
+UNITS = {"mm": "mm² s", "m": "m² s", "rad": "rad² s"}
+
+
+def to_markdown(cells: list[dict], units: dict[str, str], figures: dict[str, list[tuple[str, str]]],
+                header: str = "") -> str:
+    """``leaderboard.md``: per track and noise level, the controllers ranked by median ISE.
+
+    ``units``: env id -> workspace units; ``figures``: env id -> (label, relative PNG path).
+    """
+    out = ["# assm-gym leaderboard", ""]
+    if header:
+        out += [header, ""]
+    out += ["Per track: median over seeds [interquartile range] of the finished episodes; "
+            "ISE = integral of |z - Gamma|^2 dt; relative ISE against the aSSM MPC "
+            "(`assm-mpc`, the paper's convention) and against zero input, episode by "
+            "episode (same seed and noise); solve time of one `act()` in ms (median / 95th "
+            "percentile per episode); violations: share of samples inside an obstacle and "
+            "deepest penetration; tube: share of samples within the operational tolerance "
+            "tube (widened by the noise bound); ok: finished episodes of those run. "
+            "Privileged controllers read the simulator.", ""]
+    envs = list(dict.fromkeys(c["env_id"] for c in cells))
+    for env_id in envs:
+        short = env_id.split("/")[-1]
+        u = units.get(env_id, "")
+        out += [f"## {short}", ""]
+        for noise in dict.fromkeys(c["noise"] for c in cells if c["env_id"] == env_id):
+            cs = [c for c in cells if c["env_id"] == env_id and c["noise"] == noise]
+            bound = cs[0]["noise_bound"]
+            out += ["Feedback noise: " + ("none" if noise == "none" else
+                                          f"bounded Gaussian, bound {bound:g} {u} (the paper's)"), ""]
+            out += ["| # | controller | ISE [" + UNITS.get(u, u + "² s") + "] | rel. aSSM | "
+                    "rel. zero | violation ratio | max violation [" + u + "] | tube fraction | "
+                    "solve ms median | solve ms p95 | privileged | training budget | ok |",
+                    "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            for rank, c in enumerate(cs, 1):
+                out.append("| " + " | ".join([
+                    str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _spread(c, "ise"),
+                    _spread(c, "relative_ise"), _spread(c, "relative_ise_zero"),
+                    _spread(c, "violation_ratio"), _spread(c, "max_violation"),
+                    _spread(c, "tube_fraction"), _spread(c, "solve_ms_median"),
+                    _spread(c, "solve_ms_p95"), "yes" if c["privileged"] else "no",
+                    c["training_budget"] or "-", f"{c['n_ok']}/{c['n_seeds']}"]) + " |")
+            failed = [c for c in cs if c["errors"]]
+            out += [""] + [f"- `{c['controller']}` failed: {c['errors']}" for c in failed]
+            if failed:
+                out.append("")
+        if figures.get(env_id):
+            out += ["Figures: " + ", ".join(f"[{label}]({path})" for label, path in figures[env_id]), ""]
+    return "\n".join(out).rstrip() + "\n"
