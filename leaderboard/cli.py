@@ -125,9 +125,13 @@ def _arguments(argv):
         if not args.scheduler:
             parser.error("--backend dask needs --scheduler ADDRESS")
         try:
-            import distributed  # noqa: F401
+            from distributed import Client
         except ImportError:
             parser.error('--backend dask needs dask.distributed: pip install "assm-gym[dist]"')
+        try:
+            Client(args.scheduler, timeout=5, set_as_default=False).close()
+        except (OSError, ValueError, TypeError) as exc:
+            parser.error(f"cannot reach the Dask scheduler {args.scheduler!r}: {exc}")
     elif args.scheduler:
         parser.error("--scheduler is for --backend dask")
     args.cache = args.cache or args.out / "cache"
@@ -169,19 +173,19 @@ def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=Non
     return [records[j.key] for j in keyed]
 
 
-def _figures(records, cells, out: Path) -> dict[str, list[tuple[str, str]]]:
-    """Write every PNG; returns env id -> (label, path relative to ``out``)."""
+def _figures(records, cells) -> tuple[dict[str, bytes], dict[str, list[tuple[str, str]]]]:
+    """Every PNG: (path relative to OUT -> bytes, env id -> [(label, path)])."""
     palette = plots.colors(r["row"]["controller"] for r in records)
-    written: dict[str, list[tuple[str, str]]] = {}
-    keys = list(dict.fromkeys((r["row"]["env_id"], r["row"]["noise"]) for r in records))
+    pngs: dict[str, bytes] = {}
+    links: dict[str, list[tuple[str, str]]] = {}
 
     def put(env_id, label, name, data):
-        atomic_write(out / FIGURES / name, data)
-        written.setdefault(env_id, []).append((label, f"{FIGURES}/{name}"))
+        pngs[f"{FIGURES}/{name}"] = data
+        links.setdefault(env_id, []).append((label, f"{FIGURES}/{name}"))
 
-    for env_id, noise in keys:
+    for env_id, noise in dict.fromkeys((r["row"]["env_id"], r["row"]["noise"]) for r in records):
         short = env_id.split("/")[-1]
-        first: dict[str, dict] = {}
+        first: dict[str, dict] = {}  # per controller, its lowest seed that has a path
         for r in sorted(records, key=lambda r: r["row"]["seed"]):
             row = r["row"]
             if row["env_id"] == env_id and row["noise"] == noise and r["tips"] is not None:
@@ -192,8 +196,7 @@ def _figures(records, cells, out: Path) -> dict[str, list[tuple[str, str]]]:
         suffix = "" if noise == "none" else f"-{noise}-noise"
         put(env_id, "paths" + suffix.replace("-", " "), f"{short}-paths{suffix}.png",
             plots.paths(env_id, noise, shown, palette))
-        task = shown[0]["task"]
-        if task.robot == "trunk" and shown[0]["tips"].shape[1] == 3:
+        if shown[0]["task"].robot == "trunk" and shown[0]["tips"].shape[1] == 3:
             put(env_id, "z(t)" + suffix.replace("-", " "), f"{short}-z{suffix}.png",
                 plots.z_of_t(env_id, noise, shown, palette))
     for env_id in dict.fromkeys(c["env_id"] for c in cells):
@@ -203,26 +206,29 @@ def _figures(records, cells, out: Path) -> dict[str, list[tuple[str, str]]]:
                       if r["row"]["env_id"] == env_id and r["task"] is not None), "")
         put(env_id, "relative ISE", f"{short}-relative-ise.png", plots.relative_bars(env_id, cs, palette))
         put(env_id, "Pareto", f"{short}-pareto.png", plots.pareto(env_id, cs, palette, units))
-    return written
+    return pngs, links
 
 
 def write_outputs(records: list[dict], out: Path, header: str = "") -> list[Path]:
-    """episodes.csv, leaderboard.csv, leaderboard.md and figures/ in ``out``; PNGs of
-    earlier runs that this run does not draw are removed, so the set stays consistent."""
+    """episodes.csv, leaderboard.csv, leaderboard.md and figures/ in ``out``.
+
+    Everything is drawn first and written only then (each file atomically), and PNGs of
+    earlier runs that this run does not draw are removed, so the set stays consistent.
+    """
     rows = reports.add_relative_ise([dict(r["row"]) for r in records])
     cells = reports.aggregate(rows)
-    before = set((out / FIGURES).glob("*.png")) if (out / FIGURES).is_dir() else set()
-    figures = _figures(records, cells, out)
+    files, links = _figures(records, cells)
     units = {r["row"]["env_id"]: r["task"].units for r in records if r["task"] is not None}
-    files = {"episodes.csv": reports.to_csv(rows, reports.episode_columns(rows)),
-             "leaderboard.csv": reports.to_csv(cells, reports.cell_columns(cells)),
-             "leaderboard.md": reports.to_markdown(cells, units, figures, header)}
-    for name, text in files.items():
-        atomic_write(out / name, text.encode())
-    drawn = {out / p for fs in figures.values() for _, p in fs}
-    for stale in before - drawn:
-        stale.unlink()
-    return [out / n for n in files] + sorted(drawn)
+    files["episodes.csv"] = reports.to_csv(rows, reports.episode_columns(rows)).encode()
+    files["leaderboard.csv"] = reports.to_csv(cells, reports.cell_columns(cells)).encode()
+    files["leaderboard.md"] = reports.to_markdown(cells, units, links, header).encode()
+    for name, data in files.items():
+        atomic_write(out / name, data)
+    written = {out / name for name in files}
+    if (out / FIGURES).is_dir():
+        for stale in set((out / FIGURES).glob("*.png")) - written:
+            stale.unlink()
+    return sorted(written)
 
 
 def main(argv=None) -> int:

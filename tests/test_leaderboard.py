@@ -181,6 +181,7 @@ def test_dask_backend_gives_the_same_rows(tmp_path, counted):
     (["--backend", "dask"], "--backend dask needs --scheduler"),
     (["--scheduler", "tcp://x:1"], "--scheduler is for --backend dask"),
     (["--quick", "--full"], "not allowed with argument"),
+    (["--backend", "dask", "--scheduler", "tcp://127.0.0.1:1"], "cannot reach the Dask scheduler"),
 ])
 def test_bad_arguments_fail_before_any_episode(tmp_path, counted, capsys, argv, message):
     with pytest.raises(SystemExit) as exit_:
