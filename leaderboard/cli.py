@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,11 +20,13 @@ from .grid import NOISE_LEVELS, build_jobs
 RESULTS = Path(__file__).parent / "results"
 FIGURES = "figures"
 
+_QUICK = textwrap.fill(", ".join(e.split("/")[-1] for e in QUICK_ENVS), 76,
+                       break_on_hyphens=False, initial_indent=" " * 11, subsequent_indent=" " * 11)
 EPILOG = f"""\
 modes:
-  --quick  every entry on {', '.join(e.split('/')[-1] for e in QUICK_ENVS)}, seeds
-           {list(QUICK_SEEDS)}, full-length episodes, with and without the paper's noise
-           (what `make leaderboard` runs; a few minutes on 2 cores)
+  --quick  every entry on these envs, seeds {list(QUICK_SEEDS)}, full-length episodes, with and
+           without the paper's noise (what `make leaderboard` runs; minutes on 2 cores):
+{_QUICK}
   --full   every entry on every env it runs on, seeds {list(FULL_SEEDS)}, both noise levels
   neither  --envs (default: every env an entry runs on) x --seeds (default 0)
   --envs/--controllers/--seeds given with a mode override the mode's choice.
@@ -74,7 +77,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="local processes (default) or a Dask distributed cluster")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="the Dask scheduler's address (e.g. tcp://host:8786), with --backend dask")
-    p.add_argument("--out", type=Path, default=RESULTS, help=f"output folder (default {RESULTS})")
+    p.add_argument("--out", type=Path, default=RESULTS,
+                   help="output folder (default: leaderboard/results/ of the package)")
     p.add_argument("--cache", type=Path, help="episode cache folder (default OUT/cache)")
     p.add_argument("--retry-failed", action="store_true",
                    help="run again the stored episodes that failed (status error or diverged)")

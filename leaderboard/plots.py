@@ -161,7 +161,8 @@ def _finite(v) -> bool:
 def relative_bars(env_id: str, cells: list[dict], palette: dict[str, str]) -> bytes:
     """Median relative ISE per controller (bars; whiskers: interquartile range), one bar
     per noise level, against the aSSM where it ran, else against zero input."""
-    column = "relative_ise" if any(_finite(c["relative_ise_median"]) for c in cells) else "relative_ise_zero"
+    assm = any(_finite(c["relative_ise_median"]) for c in cells)
+    column = "relative_ise" if assm else "relative_ise_zero"
     names = list(dict.fromkeys(c["controller"] for c in cells if c["noise"] == "none")
                  ) or list(dict.fromkeys(c["controller"] for c in cells))
     names += [c["controller"] for c in cells if c["controller"] not in names]

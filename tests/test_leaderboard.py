@@ -81,7 +81,8 @@ def test_tiny_grid_writes_every_output_and_rows_equal_the_harness(tmp_path, coun
     cells = _rows(out / "leaderboard.csv")
     assert len(cells) == 4 and all(c["n_seeds"] == "2" and c["n_ok"] == "2" for c in cells)
     for c in cells:
-        ises = [float(r["ise"]) for r in rows if (r["controller"], r["noise"]) == (c["controller"], c["noise"])]
+        ises = [float(r["ise"]) for r in rows
+                if (r["controller"], r["noise"]) == (c["controller"], c["noise"])]
         assert float(c["ise_median"]) == pytest.approx(np.median(ises), rel=1e-12)
         assert float(c["ise_q25"]) <= float(c["ise_median"]) <= float(c["ise_q75"])
     md = (out / "leaderboard.md").read_text()
@@ -91,7 +92,8 @@ def test_tiny_grid_writes_every_output_and_rows_equal_the_harness(tmp_path, coun
     pngs = sorted(p.name for p in (out / "figures").glob("*.png"))
     assert pngs == ["DoublePendulum-Track-v0-pareto.png", "DoublePendulum-Track-v0-paths-paper-noise.png",
                     "DoublePendulum-Track-v0-paths.png", "DoublePendulum-Track-v0-relative-ise.png"]
-    for p in list((out / "figures").glob("*.png")) + list(out.glob("*.*")) + list((out / "cache").rglob("*.pkl")):
+    written = list((out / "figures").glob("*.png")) + list(out.glob("*.*"))
+    for p in written + list((out / "cache").rglob("*.pkl")):
         assert stat.S_IMODE(p.stat().st_mode) == 0o644, p
     for p in (out / "figures").glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"figures/{p.name}" in md
