@@ -2,8 +2,9 @@
 
 :func:`run_job` runs in a worker (a joblib process or a Dask worker) and returns a
 plain, picklable record: the ``row`` of ``episodes.csv`` and the arrays the plots need.
-A controller that raises (a NaN action raises in the env) gives a row with status
-``error`` and the exception; a simulation that blows up gives status ``diverged``.
+A controller that raises (a NaN action raises in the env), or whose ``privileged`` flag
+disagrees with its entry's, gives a row with status ``error`` and the exception; a
+simulation that blows up gives status ``diverged``.
 """
 from __future__ import annotations
 
@@ -71,8 +72,11 @@ def run_job(job: Job) -> dict:
     if job.max_steps is not None:
         env_kwargs["max_episode_steps"] = job.max_steps
     try:
-        result = run_episode(job.entry.factory(job.env_id), job.env_id, seed=job.seed,
-                             env_kwargs=env_kwargs)
+        controller = job.entry.factory(job.env_id)
+        if bool(controller.privileged) != job.entry.privileged:
+            raise ValueError(f"the entry says privileged={job.entry.privileged} but the "
+                             f"controller has privileged={controller.privileged}")
+        result = run_episode(controller, job.env_id, seed=job.seed, env_kwargs=env_kwargs)
     except Exception as exc:  # the grid completes; the row says what went wrong
         row.update(status="error", error=f"{type(exc).__name__}: {exc}"[:500],
                    wall_s=time.perf_counter() - start)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from assm_gym.metrics import relative_ise
-from controllers import Controller, run_episode
+from controllers import Controller, ZeroInput, run_episode
 from leaderboard import backends, cli, entries
 from leaderboard.entries import Entry, make_controller
 from leaderboard.reports import add_relative_ise
@@ -142,22 +142,27 @@ class _NaN(Controller):
 def test_broken_controllers_are_failed_rows(tmp_path, counted, monkeypatch):
     monkeypatch.setitem(entries.ENTRIES, "raises", Entry("raises", lambda e: _Raises(), (ENV,)))
     monkeypatch.setitem(entries.ENTRIES, "nan", Entry("nan", lambda e: _NaN(), (ENV,)))
-    assert cli.main(["--envs", ENV, "--controllers", "raises", "zero-input", "nan", "--seeds", "0",
-                     "--noise", "none", "--max-steps", "20", "--out", str(tmp_path)]) == 0
+    # an entry that claims to read the simulator while its controller does not
+    monkeypatch.setitem(entries.ENTRIES, "liar", Entry("liar", lambda e: ZeroInput(), (ENV,),
+                                                       privileged=True))
+    assert cli.main(["--envs", ENV, "--controllers", "raises", "zero-input", "nan", "liar",
+                     "--seeds", "0", "--noise", "none", "--max-steps", "20",
+                     "--out", str(tmp_path)]) == 0
     rows = {r["controller"]: r for r in _rows(tmp_path / "episodes.csv")}
     assert rows["zero-input"]["status"] == "ok" and float(rows["zero-input"]["ise"]) > 0
     assert rows["raises"]["status"] == "error" and "RuntimeError: solver exploded" in rows["raises"]["error"]
     assert rows["nan"]["status"] == "error" and "finite" in rows["nan"]["error"]
+    assert rows["liar"]["status"] == "error" and "privileged=True" in rows["liar"]["error"]
     cells = {c["controller"]: c for c in _rows(tmp_path / "leaderboard.csv")}
     assert cells["raises"]["n_ok"] == "0" and math.isnan(float(cells["raises"]["ise_median"]))
     md = (tmp_path / "leaderboard.md").read_text()
     assert "`raises` failed: RuntimeError: solver exploded" in md
     # the failure is stored; --retry-failed runs exactly the failed episodes again
     counted.clear()
-    assert cli.main(["--envs", ENV, "--controllers", "raises", "zero-input", "nan", "--seeds", "0",
-                     "--noise", "none", "--max-steps", "20", "--out", str(tmp_path),
-                     "--retry-failed"]) == 0
-    assert sorted(j.entry.name for j in counted) == ["nan", "raises"]
+    assert cli.main(["--envs", ENV, "--controllers", "raises", "zero-input", "nan", "liar",
+                     "--seeds", "0", "--noise", "none", "--max-steps", "20",
+                     "--out", str(tmp_path), "--retry-failed"]) == 0
+    assert sorted(j.entry.name for j in counted) == ["liar", "nan", "raises"]
 
 
 def test_dask_backend_gives_the_same_rows(tmp_path, counted):
