@@ -11,7 +11,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from assm_gym.envs.registry import ENVS
+from assm_gym.tasks import make_task
 from controllers import Controller, QuasiStaticPD, ZeroInput, pretrained_mpc
+from controllers.mpc import closed_loop, task_family
 from controllers.ssm.pretrained import pretrained_path
 
 PENDULUM = ("assm_gym/DoublePendulum-Track-v0",)
@@ -56,41 +59,50 @@ class Entry:
     models: Callable[[str], list[Path]] | None = None
 
 
-# env id -> (shipped model recipe, variant, interpolation, settings over the robot's
-# PRESETS) of the aSSM MPC entries: the envs it was checked on in closed loop
-_RECIPE = {"assm_gym/DoublePendulum-Track-v0": ("double_pendulum", "adiabatic", "qpr", {}),
-           "assm_gym/Trunk-Figure8-v0": ("trunk_5d", "adiabatic", "midw", {}),
-           # the paper's 0.05 s horizon with obstacles
-           "assm_gym/Trunk-PacmanObstacles-v0": ("trunk_5d", "adiabatic", "midw", {"horizon": 5}),
-           "assm_gym/ShortArm-Trifolium-v0": ("short_arm_4d", "adiabatic", "qpr", {})}
 _PROBING = "probing preset (<= 15 min, 2 cores)"  # controllers/ssm/probing.py PRESETS
 
 
-def _assm_mpc(env_id: str, variant: str | None = None) -> Controller:
-    recipe, default, interpolation, settings = _RECIPE[env_id]
-    return pretrained_mpc(recipe, variant or default, interpolation, **settings)
+def _row(env_id: str):
+    """The closed-loop table's row for an env: (robot, family, ClosedLoop)."""
+    robot, task, _ = ENVS[env_id.split("/", 1)[1]]
+    family = task_family(make_task(task))
+    return robot, family, closed_loop(robot, family)
 
 
-def _assm_files(variant: str | None = None) -> Callable[[str], list[Path]]:
+def _assm_mpc(variant: str, recipe: str | None = None, preset: str = "tuned"):
+    """Factory of the aSSM MPC entry of one model variant, settings from the table."""
+    def factory(env_id: str) -> Controller:
+        robot, family, _ = _row(env_id)
+        name = {"adiabatic": "assm-mpc"}.get(variant, f"assm-mpc-{variant}")
+        name += "-4d" if recipe == "trunk_4d" else ""
+        name += "-paper" if preset == "paper" else ""
+        return pretrained_mpc(recipe, variant, robot=robot, family=family, preset=preset,
+                              name=name)
+
     def files(env_id: str) -> list[Path]:
-        recipe, default, interpolation, _ = _RECIPE[env_id]
-        return [pretrained_path(recipe, variant or default, interpolation)]
-    return files
+        _, _, row = _row(env_id)
+        return [pretrained_path(recipe or row.recipe, variant, row.interpolation)]
+    return factory, files
 
 
-_ZEROTH_ENVS = PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-PacmanObstacles-v0")
+def _assm_entry(name: str, variant: str, envs, recipe: str | None = None,
+                preset: str = "tuned") -> Entry:
+    factory, files = _assm_mpc(variant, recipe, preset)
+    return Entry(name, factory, envs, budget=_PROBING, family="aSSM", models=files)
+
 
 ENTRIES: dict[str, Entry] = {e.name: e for e in [
     Entry("zero-input", lambda env_id: ZeroInput(), TRACKS, models=lambda env_id: []),
     # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
-    Entry("quasi-static-pd", lambda env_id: QuasiStaticPD(), PENDULUM + ARMS,
+    Entry("quasi-static-pd", lambda env_id: QuasiStaticPD(), PENDULUM + ARMS, privileged=True,
           models=lambda env_id: []),
-    # the aSSM MPC (controllers/assm_mpc.py, settings in its PRESETS) and its zeroth-order
-    # approximation; checked in closed loop on these envs only
-    Entry("assm-mpc", _assm_mpc, tuple(_RECIPE), budget=_PROBING, family="aSSM",
-          models=_assm_files()),
-    Entry("assm-mpc-zeroth", lambda env_id: _assm_mpc(env_id, "zeroth"), _ZEROTH_ENVS,
-          budget=_PROBING, family="aSSM", models=_assm_files("zeroth")),
+    # the aSSM MPC and its first- and zeroth-order approximations on every track (settings:
+    # controllers/mpc/settings.py), the 4D aSSM on the planar figure-8, the seed's settings
+    _assm_entry("assm-mpc", "adiabatic", TRACKS),
+    _assm_entry("assm-mpc-first", "first", TRACKS),
+    _assm_entry("assm-mpc-zeroth", "zeroth", TRACKS),
+    _assm_entry("assm-mpc-4d", "adiabatic", ("assm_gym/Trunk-Figure8-v0",), recipe="trunk_4d"),
+    _assm_entry("assm-mpc-paper", "adiabatic", TRUNK + ARMS, preset="paper"),
 ]}
 
 # ``--quick`` (README's ``make leaderboard``): every entry on these envs, full-length
