@@ -49,11 +49,15 @@ TASK = {"double_pendulum": "pendulum_random", "trunk": "trunk_random",
 # grids: horizon (control steps) x Ru (per input unit^2), Qz fixed at the paper's (only
 # Qz / Ru matters for a given horizon); obstacles: the margin [workspace units]
 GRID = {
-    "double_pendulum": dict(horizon=[5, 10, 20], Ru=[1e-1, 1e-2, 1e-3]),
-    "trunk": dict(horizon=[2, 3, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6]),
-    "short_arm": dict(horizon=[3, 5, 10], Ru=[1e-1, 1e-2, 1e-3, 1e-4, 1e-5]),
-    "long_arm": dict(horizon=[3, 5, 10], Ru=[1e-1, 1e-2, 1e-3, 1e-4, 1e-5]),
+    "double_pendulum": dict(horizon=[5, 10], Ru=[1e-1, 1e-2, 1e-3]),
+    "trunk": dict(horizon=[2, 5], Ru=[1e-4, 1e-5, 1e-6]),
+    "short_arm": dict(horizon=[3, 5, 10], Ru=[1e-2, 1e-3, 1e-4, 1e-5]),
+    "long_arm": dict(horizon=[3, 5, 10], Ru=[1e-2, 1e-3, 1e-4, 1e-5]),
 }
+# the random-target generator with fewer Perlin cells over a proportionally shorter
+# episode (the same target speed; a sweep of this machine's affordable length)
+TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
+           "short_arm": {}, "long_arm": {}}
 OBSTACLE_GRID = dict(obstacle_margin=[0.0, 0.1, 0.25, 0.5])
 VARIANTS = ("adiabatic", "first", "zeroth")
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run
@@ -85,8 +89,8 @@ class BowlWithObstacles(SphericalRandom):
 
 def sweep_tasks(robot: str, family: str, seeds) -> list:
     if family == "obstacles":
-        return [BowlWithObstacles(s) for s in seeds]
-    return [make_task(TASK[robot], s) for s in seeds]
+        return [BowlWithObstacles(s, **TASK_KW["trunk"]) for s in seeds]
+    return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
 
 
 def _episode(robot, family, variant, setting, task):
