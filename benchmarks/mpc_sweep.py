@@ -46,13 +46,17 @@ ENV = {"double_pendulum": "assm_gym/DoublePendulum-Random-v0", "trunk": "assm_gy
        "short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0"}
 TASK = {"double_pendulum": "pendulum_random", "trunk": "trunk_random",
         "short_arm": "short_arm_random", "long_arm": "long_arm_random"}
-# grids: horizon (control steps) x Ru (per input unit^2), Qz fixed at the paper's (only
-# Qz / Ru matters for a given horizon); obstacles: the margin [workspace units]
+# grids: horizon (control steps) x Ru (per input unit^2) (x the input cost: "total" is the
+# paper's ||u||, "static" the deviation from the local static input; the same for the
+# zeroth order, whose static input is the origin's), Qz fixed at the paper's (only Qz / Ru
+# matters for a given horizon); obstacles: the margin [workspace units]
 GRID = {
     "double_pendulum": dict(horizon=[5, 10], Ru=[1e-1, 1e-2, 1e-3]),
-    "trunk": dict(horizon=[2, 5], Ru=[1e-4, 1e-5, 1e-6]),
-    "short_arm": dict(horizon=[3, 5, 10], Ru=[1e-2, 1e-3, 1e-4, 1e-5]),
-    "long_arm": dict(horizon=[3, 5, 10], Ru=[1e-2, 1e-3, 1e-4, 1e-5]),
+    "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=["total", "static"]),
+    "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7],
+                      input_cost=["total", "static"]),
+    "long_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7],
+                     input_cost=["total", "static"]),
 }
 # the random-target generator with fewer Perlin cells over a proportionally shorter
 # episode (the same target speed; a sweep of this machine's affordable length)
