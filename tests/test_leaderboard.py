@@ -64,6 +64,7 @@ def test_tiny_grid_writes_every_output_and_rows_equal_the_harness(tmp_path, coun
     zero = {(r["seed"], r["noise"]): float(r["ise"]) for r in rows if r["controller"] == "zero-input"}
     for r in rows:
         assert r["status"] == "ok" and r["error"] == ""
+        assert r["privileged"] == str(r["controller"] == "quasi-static-pd")  # reads the statics
         bound = NOISE if r["noise"] == "paper" else 0.0
         assert float(r["noise_bound"]) == bound
         result = run_episode(make_controller(r["controller"], ENV), ENV, seed=int(r["seed"]),
