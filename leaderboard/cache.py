@@ -77,7 +77,10 @@ def model_version(entry, env_id: str) -> str:
     where the entry does not say)."""
     if entry.models is None:
         return _all_models()
-    return _hash_files(entry.models(env_id))
+    try:
+        return _hash_files(entry.models(env_id))
+    except OSError as exc:  # the episode then fails and says why
+        return f"missing: {exc}"
 
 
 def episode_key(entry, env_id: str, seed: int, noise: float, options: dict) -> str:

@@ -203,11 +203,17 @@ def pareto(env_id: str, cells: list[dict], palette: dict[str, str], units: str) 
             continue
         marker = "o" if c["noise"] == "none" else "^"
         ax.scatter(x, y, color=palette[c["controller"]], marker=marker, s=45, zorder=3)
-        ax.annotate(c["controller"] + ("" if c["noise"] == "none" else " (noise)"), (x, y),
-                    xytext=(4, 4), textcoords="offset points", fontsize=8)
+        noisy = c["noise"] != "none"  # labelled below its marker, the noise-free one above
+        ax.annotate(c["controller"] + (" (noise)" if noisy else ""), (x, y),
+                    xytext=(5, -11 if noisy else 4), textcoords="offset points", fontsize=8)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.margins(0.15)
     ax.set(xlabel="mean solve time per step [ms]", ylabel=f"ISE [{units}² s]",
            title=f"{_short(env_id)}: accuracy against cost (lower left is better)")
     ax.grid(True, which="both", alpha=0.3)
+    if any(c["noise"] != "none" for c in cells):
+        ax.scatter([], [], color="0.4", marker="o", label="no noise")
+        ax.scatter([], [], color="0.4", marker="^", label="the paper's feedback noise")
+        ax.legend(fontsize=8, loc="best")
     return _png(fig)

@@ -58,7 +58,8 @@ def extra_metrics(rows: list[dict]) -> list[str]:
 
 def aggregate(rows: list[dict]) -> list[dict]:
     """One row per (env, noise, controller): median, q25 and q75 over the seeds whose
-    episode finished (status ok) of every metric; ``n_ok`` of ``n_seeds``."""
+    episode finished (status ok) of every metric; ``n_ok`` of ``n_seeds``. Envs in the
+    order of ``rows``, noise-free first, controllers by median ISE (failed ones last)."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["env_id"], r["noise"], r["controller"]), []).append(r)
@@ -77,7 +78,8 @@ def aggregate(rows: list[dict]) -> list[dict]:
             cell.update({f"{m}_median": float(q[0]), f"{m}_q25": float(q[1]),
                          f"{m}_q75": float(q[2])})
         cells.append(cell)
-    cells.sort(key=lambda c: (c["env_id"], c["noise"] != "none", _rank_key(c)))
+    order = {env_id: i for i, env_id in enumerate(dict.fromkeys(r["env_id"] for r in rows))}
+    cells.sort(key=lambda c: (order[c["env_id"]], c["noise"] != "none", _rank_key(c)))
     return cells
 
 
