@@ -82,8 +82,7 @@ _ZEROTH_ENVS = PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-PacmanOb
 
 ENTRIES: dict[str, Entry] = {e.name: e for e in [
     Entry("zero-input", lambda env_id: ZeroInput(), TRACKS, models=lambda env_id: []),
-    # reads the simulator's statics, which are cheap only off the trunk (its Newton static
-    # solve takes seconds)
+    # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
     Entry("quasi-static-pd", lambda env_id: QuasiStaticPD(), PENDULUM + ARMS, privileged=True,
           models=lambda env_id: []),
     # the aSSM MPC (controllers/assm_mpc.py, settings in its PRESETS) and its zeroth-order
