@@ -6,9 +6,9 @@
 
 Protocol (the same for every robot and every model variant, so no variant is favoured):
 the tasks are seeds of the robot's random-target task (``*-Random-v0``'s generator,
-seeds 101, 102, ...; for the obstacles family the same bowl tracks with five spheres
-cut into them as the Pacman-with-obstacles recipe places them), never the seven
-evaluation tracks. Every setting of the grid runs every aSSM variant (adiabatic, first,
+seeds 101, 102, ...; for the obstacles family the same bowl tracks at the constrained
+family's speed, 21.8 mm/s, with five spheres cut into them as the Pacman-with-obstacles
+recipe places them), never the seven evaluation tracks. Every setting of the grid runs every aSSM variant (adiabatic, first,
 zeroth order) on every seed; a variant's score of a setting is its median ISE over the
 seeds divided by its best median ISE over the grid; a setting's score is the geometric
 mean over the variants (obstacles family: a seed with a violation deeper than 0.05 mm
@@ -62,7 +62,7 @@ GRID = {
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
            "short_arm": {}, "long_arm": {}}
-OBSTACLE_GRID = dict(obstacle_margin=[0.0, 0.1, 0.25, 0.5])
+OBSTACLE_GRID = dict(obstacle_margin=[0.25, 0.5, 1.0, 2.0])
 VARIANTS = ("adiabatic", "first", "zeroth")
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run
 
@@ -92,8 +92,8 @@ class BowlWithObstacles(SphericalRandom):
 
 
 def sweep_tasks(robot: str, family: str, seeds) -> list:
-    if family == "obstacles":
-        return [BowlWithObstacles(s, **TASK_KW["trunk"]) for s in seeds]
+    if family == "obstacles":   # at the speed of the constrained family (Pacman's 21.8 mm/s)
+        return [BowlWithObstacles(s, speed=21.8, **TASK_KW["trunk"]) for s in seeds]
     return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
 
 
@@ -106,6 +106,7 @@ def _episode(robot, family, variant, setting, task):
     return {"variant": variant, **setting, "seed": task.seed, "ise": m["ise"],
             "max_violation": m["max_violation"], "violation_ratio": m["violation_ratio"],
             "solve_ms_median": m["solve_ms_median"], "solver_failures": m["solver_failures"],
+            "obstacle_softened": m["obstacle_softened"],
             "diverged": bool(r.diverged)}
 
 
