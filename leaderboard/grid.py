@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from assm_gym.envs.registry import ENVS
+from assm_gym.tasks import make_task
 from controllers import run_episode
 
 from .entries import NOISE, Entry
@@ -40,9 +42,15 @@ class Job:
         return f"{self.entry.name} on {self.env_id.split('/')[-1]} (seed {self.seed}, noise {self.noise})"
 
 
+def _randomized(env_id: str) -> bool:
+    """Whether the env draws a new track per seed (the random-target ids)."""
+    return make_task(ENVS[env_id.split("/", 1)[1]][1]).randomized
+
+
 def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None) -> list[Job]:
     """Every (entry, env, seed, noise) with env in the entry's envs; the paper's noise
-    only where :data:`NOISE` has a bound for the env."""
+    only where :data:`NOISE` has a bound for the env; a noise-free fixed track runs its
+    first seed only (every seed would repeat the same deterministic episode)."""
     jobs = []
     for env_id in envs:
         for entry in entries:
@@ -52,7 +60,9 @@ def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None) 
                 if noise == "paper" and env_id not in NOISE:
                     continue
                 bound = NOISE[env_id] if noise == "paper" else 0.0
-                jobs += [Job(entry, env_id, int(s), noise, bound, max_steps) for s in seeds]
+                # without noise a fixed track gives the same episode for every seed
+                run = seeds[:1] if noise == "none" and not _randomized(env_id) else seeds
+                jobs += [Job(entry, env_id, int(s), noise, bound, max_steps) for s in run]
     return jobs
 
 

@@ -19,7 +19,8 @@ STEPS = 60
 GRID = ["--envs", "DoublePendulum-Track-v0", "--controllers", "zero-input", "quasi-static-pd",
         "--seeds", "0", "1", "--max-steps", str(STEPS)]
 NOISE = 0.02  # [rad], a bound for the test only (the paper ran no noise on the pendulum)
-N_EPISODES = 2 * 2 * 2  # entries x seeds x noise levels
+# entries x (one seed without noise: the fixed track repeats itself; both seeds with noise)
+N_EPISODES = 2 * (1 + 2)
 # the harness's scores that do not depend on the wall clock
 SCORES = ["ise", "normalised_ise", "rmse", "violation_ratio", "max_violation", "tube_fraction",
           "sync_tube_fraction", "n_clipped", "completed"]
@@ -56,7 +57,8 @@ def test_tiny_grid_writes_every_output_and_rows_equal_the_harness(tmp_path, coun
     rows = _rows(out / "episodes.csv")
     assert len(rows) == N_EPISODES
     assert {(r["controller"], r["seed"], r["noise"]) for r in rows} == {
-        (c, s, n) for c in ("zero-input", "quasi-static-pd") for s in "01" for n in ("none", "paper")}
+        (c, s, n) for c in ("zero-input", "quasi-static-pd")
+        for s, n in (("0", "none"), ("0", "paper"), ("1", "paper"))}
     for column in ["controller", "env_id", "seed", "noise", "ise", "relative_ise",
                    "relative_ise_zero", "violation_ratio", "max_violation", "tube_fraction",
                    "solve_ms_median", "solve_ms_p95", "privileged", "status", "error"]:
@@ -80,7 +82,8 @@ def test_tiny_grid_writes_every_output_and_rows_equal_the_harness(tmp_path, coun
     assert pd["0", "paper"] != pd["0", "none"] and zero["0", "paper"] == zero["0", "none"]
 
     cells = _rows(out / "leaderboard.csv")
-    assert len(cells) == 4 and all(c["n_seeds"] == "2" and c["n_ok"] == "2" for c in cells)
+    assert len(cells) == 4 and all(c["n_seeds"] == c["n_ok"] == ("2" if c["noise"] == "paper" else "1")
+                                   for c in cells)
     for c in cells:
         ises = [float(r["ise"]) for r in rows
                 if (r["controller"], r["noise"]) == (c["controller"], c["noise"])]

@@ -39,8 +39,9 @@ def _s(**flat) -> MPCSettings:
 
 
 TABLE: dict[tuple[str, str, str], ClosedLoop] = {
-    # the pendulum (no paper setting): its 2D SSM moves the tip along one mode shape within
-    # a horizon, so the learned static map carries the rest (input_cost="target")
+    # the pendulum (no paper setting; "paper" repeats "tuned"): its 2D SSM moves the tip along
+    # one mode shape within a horizon, so the learned static map carries the rest
+    # (input_cost="target"); benchmarks/results/mpc_sweep_double_pendulum_free.csv
     ("double_pendulum", "free", "tuned"): ClosedLoop(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
     ("double_pendulum", "free", "paper"): ClosedLoop(
