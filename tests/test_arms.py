@@ -12,10 +12,8 @@ ARMS = ["short_arm", "long_arm"]
 
 
 def _random_couples(arm, rng, scale=1.0):
-    """Per-point couples uniform in the disk of radius scale * bound [N m]."""
-    r = arm.torque_limit * scale * np.sqrt(rng.uniform(size=arm.n_points))
-    a = rng.uniform(0.0, 2 * np.pi, arm.n_points)
-    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1).ravel()
+    """Couples uniform in the input box scaled by ``scale`` [N m]."""
+    return arm.torque_limit * scale * rng.uniform(-1.0, 1.0, arm.n_u)
 
 
 def _tip_frequency(tips, dt):
@@ -33,8 +31,11 @@ def _tip_frequency(tips, dt):
 def test_registered_with_the_papers_parameters(name):
     assert name in ROBOTS
     arm = make_robot(name)
-    spec = {"short_arm": (1.0, 10e6, 7.0, 3, 15.0), "long_arm": (3.0, 20e6, 5.0, 4, 3.0)}[name]
-    L, E, nu, n_points, bound = spec
+    spec = {"short_arm": (1.0, 10e6, 7.0, 3, 45.0, 15.0),
+            "long_arm": (3.0, 20e6, 5.0, 4, 20.0, 3.0)}[name]
+    L, E, nu, n_points, bound, seed_bound = spec
+    assert arm.torque_limit == bound and arm.spec.seed_torque_limit == seed_bound
+    np.testing.assert_array_equal(make_robot(name, torque_limit=seed_bound).u_high, seed_bound)
     assert (arm.name, arm.n_w, arm.units, arm.input_units) == (name, 3, "m", "N m")
     assert arm.n_u == 2 * n_points and arm.n_points == n_points
     assert arm.length_scale == L and arm.spec.youngs_modulus == E and arm.spec.dissipation == nu
@@ -58,23 +59,45 @@ def test_rest_state_stays_at_rest(name):
     assert arm.time == pytest.approx(0.2)
 
 
-def test_couple_magnitudes_clipped_per_point_and_counted():
-    arm = ShortArm()
-    u = np.array([30.0, 40.0, 3.0, -4.0, 0.0, -20.0])    # |.| = 50, 5, 20
-    clipped, n = arm.check_input(u)
-    np.testing.assert_allclose(clipped, [9.0, 12.0, 3.0, -4.0, 0.0, -15.0])
-    assert n == 3                                      # 2 components of point 1, 1 of point 3
-    assert arm.step(u) == 3
-    # a couple inside the box but outside the disk is clipped too; inside the disk is not
-    assert arm.check_input(np.array([14.0, 14.0, 0, 0, 0, 0]))[1] == 2
-    assert arm.check_input(np.array([10.0, 10.0, -15.0, 0, 0, 15.0]))[1] == 0
-    # a study bound overrides the paper's
-    assert ShortArm(torque_limit=30.0).check_input(u)[0][-1] == -20.0
-    # clipping means the same motion as the clipped input
-    a, b = ShortArm(), ShortArm()
-    a.step(u)
-    b.step(clipped)
+@pytest.mark.parametrize("name", ARMS)
+def test_input_box_is_the_action_space_clipped_and_counted_per_component(name):
+    """The env's action space is exactly the set the robot applies unchanged: its corners
+    and edges are not clipped, one float beyond is, per component; huge inputs are
+    clipped to the bound (not overflowed)."""
+    import gymnasium as gym
+
+    import assm_gym  # noqa: F401 (registers the envs)
+    env = gym.make({"short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0"}[name])
+    arm = env.unwrapped.robot
+    space = env.action_space
+    np.testing.assert_array_equal(space.high.astype(float), arm.u_high)
+    np.testing.assert_array_equal(space.low.astype(float), arm.u_low)
+    B = arm.torque_limit
+    corner = np.where(np.arange(arm.n_u) % 2, B, -B).astype(float)
+    applied, n = arm.check_input(corner)
+    np.testing.assert_array_equal(applied, corner)
+    assert n == 0
+    assert space.contains(corner.astype(np.float32))
+    over = corner.copy()
+    over[0] = np.nextafter(-B, -np.inf)
+    over[3] = np.nextafter(B, np.inf) if corner[3] > 0 else np.nextafter(-B, -np.inf)
+    clipped, n = arm.check_input(over)
+    np.testing.assert_array_equal(clipped, corner)
+    assert n == 2
+    huge = np.zeros(arm.n_u)
+    huge[1], huge[2] = 1.7e308, -1.7e308
+    clipped, n = arm.check_input(huge)
+    assert n == 2 and clipped[1] == B and clipped[2] == -B
+    assert np.count_nonzero(clipped) == 2
+    # clipping means the same motion as the clipped input, and step returns the count
+    a, b = make_robot(name), make_robot(name)
+    assert a.step(huge) == 2 and b.step(clipped) == 0
     np.testing.assert_array_equal(a.state, b.state)
+    # the env counts the same clips; a study bound overrides the calibrated one
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.full(arm.n_u, 2 * B, dtype=np.float32))
+    assert info["n_clipped"] == arm.n_u
+    assert make_robot(name, torque_limit=2 * B).check_input(huge)[0][1] == 2 * B
 
 
 @pytest.mark.parametrize("bad", [np.full(6, np.nan), np.array([0, 0, np.inf, 0, 0, 0]), np.zeros(5)])
@@ -339,17 +362,47 @@ def test_copies_are_independent_and_exact():
 
 @pytest.mark.parametrize("cls", [ShortArm, LongArm])
 def test_default_substep_survives_bang_bang_couples_at_the_bound(cls):
-    """3 s of couples on the bound with a new random direction every control step (the
-    case that set the measured stability limit), then 1 s of all couples aligned."""
+    """3 s of couples on random corners of the input box, a new one every control step
+    (the case that set the measured stability limit, now at the calibrated bound), then
+    1 s of all couples aligned: the rod stays finite and stretches by less than 2%."""
     arm = cls()
     rng = np.random.default_rng(8)
     L = arm.length_scale
     for k in range(200):
         if k < 150:
-            a = rng.uniform(0, 2 * np.pi, arm.n_points)
-            u = arm.torque_limit * np.stack([np.cos(a), np.sin(a)], axis=1).ravel()
+            u = arm.torque_limit * np.sign(rng.uniform(-1.0, 1.0, arm.n_u))
         else:
             u = np.tile([0.0, arm.torque_limit], arm.n_points)
         arm.step(u)
-        assert np.linalg.norm(arm.tip()) < 1.001 * L
-    assert np.linalg.norm(arm.tip() - arm.static_tip(u)) < 0.2 * L
+        assert np.linalg.norm(arm.tip()) < 1.02 * L
+    assert np.linalg.norm(arm.tip() - arm.static_tip(u)) < 0.4 * L   # on its way (long: 8 s settling)
+
+
+# the static workspace's radial reach at the calibrated bound (docs/arms.md,
+# benchmarks/arm_workspace.py): 0.785 m short (the paper's cap spans 0.8 m), 2.351 m long
+DOCUMENTED_REACH = {"short_arm": 0.785, "long_arm": 2.351}
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_static_workspace_reaches_the_documented_radius(name):
+    """A local search from the widest of 300 random box corners reaches the documented
+    radius (to 5 mm), and no random input of the box goes beyond it."""
+    from scipy.optimize import minimize
+
+    arm = make_robot(name)
+    B, rng = arm.torque_limit, np.random.default_rng(1)
+    U = np.concatenate([B * np.sign(rng.uniform(-1, 1, (300, arm.n_u))),
+                        B * rng.uniform(-1, 1, (300, arm.n_u))])
+    rho = np.array([np.hypot(*arm.static_tip(u)[:2]) for u in U])
+    assert rho.max() < DOCUMENTED_REACH[name] + 0.005
+    best = 0.0
+    for j in np.argsort(rho)[-3:]:
+        sol = minimize(lambda x: -np.hypot(*arm.static_tip(x * B)[:2]), U[j] / B,
+                       method="L-BFGS-B", bounds=[(-1.0, 1.0)] * arm.n_u)
+        best = max(best, -sol.fun)
+    assert best == pytest.approx(DOCUMENTED_REACH[name], abs=0.005)
+    if name == "short_arm":
+        assert 0.75 <= best <= 0.85
+    # at the paper's bound the reach is far smaller (why the bound was calibrated)
+    seed = make_robot(name, torque_limit=arm.spec.seed_torque_limit)
+    assert max(np.hypot(*seed.static_tip(u * seed.torque_limit / B)[:2]) for u in U) < 0.6

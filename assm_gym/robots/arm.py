@@ -7,10 +7,13 @@ directions at ``n_points`` equidistant points s_k = k L / n_points, k = 1..n_poi
 last one at the tip); the couple of point k acts on the element whose distal node is
 the first node at or beyond s_k. Input order: u = (n_1, b_1, n_2, b_2, ...).
 
-Input bound: the *magnitude* of each point's couple, |(n_k, b_k)| <= ``torque_limit``
-(15 N m short arm, 3 N m long arm). Larger couples are scaled radially back onto the
-disk (direction kept); :meth:`ElasticArm.step` returns the number of input components
-that this changed. ``u_low``/``u_high`` are the enclosing box +-torque_limit.
+Input set: a box, |u_i| <= ``torque_limit`` for every component (45 N m short arm,
+20 N m long arm: calibrated so that the static workspace holds the paper's tracks, a
+documented departure from the paper's 15 / 3 N m, which are ``spec.seed_torque_limit``
+and reach only 0.46 / 0.55 m radially; docs/arms.md, ``benchmarks/arm_workspace.py``).
+``u_low``/``u_high`` (the env's action space) are exactly that box; larger components
+are clipped to it one by one (1e308 becomes the bound) and :meth:`ElasticArm.step`
+returns how many were.
 
 Damping (the paper's "dissipation per unit length" nu): PyElastica's
 ``AnalyticalLinearDamper`` with translational and rotational damping constants both
@@ -74,7 +77,8 @@ class ArmSpec:
     poisson_ratio: float     # [-]; shear modulus G = E / (2 (1 + poisson))
     density: float           # rho [kg/m^3]
     n_points: int            # couple points along the arm
-    torque_limit: float      # bound on each point's couple magnitude [N m]
+    torque_limit: float      # calibrated bound on each couple component [N m] (docs/arms.md)
+    seed_torque_limit: float  # the paper's bound [N m] (15 short, 3 long), kept as an option
     # measured stability limits of the damped PositionVerlet substep [s], by n_elem
     stable_dt: tuple = ()
 
@@ -114,10 +118,10 @@ class ArmSpec:
 
 SHORT_ARM = ArmSpec("short_arm", length=1.0, radius=0.05, youngs_modulus=10e6,
                     dissipation=7.0, poisson_ratio=0.5, density=1000.0, n_points=3,
-                    torque_limit=15.0, stable_dt=((20, 4.9e-4), (50, 1.9e-4)))
+                    torque_limit=45.0, seed_torque_limit=15.0, stable_dt=((20, 4.9e-4), (50, 1.9e-4)))
 LONG_ARM = ArmSpec("long_arm", length=3.0, radius=0.05, youngs_modulus=20e6,
                    dissipation=5.0, poisson_ratio=0.5, density=1000.0, n_points=4,
-                   torque_limit=3.0, stable_dt=((20, 6.1e-4), (50, 3.8e-4)))
+                   torque_limit=20.0, seed_torque_limit=3.0, stable_dt=((20, 6.1e-4), (50, 3.8e-4)))
 
 
 # ----------------------------------------------------------------------------- PyElastica
@@ -358,8 +362,10 @@ class ElasticArm(Robot):
             False through the public ``PositionVerlet.step`` (same trajectory).
         max_speed: a node speed above this [m/s] (or any non-finite value) raises
             :class:`SimulationDiverged`.
-        torque_limit: override of the paper's couple bound [N m] (for studies; the
-            stable substep was measured at the paper's bound).
+        torque_limit: the bound of each couple component [N m]; default the calibrated
+            ``spec.torque_limit``, ``spec.seed_torque_limit`` gives the paper's (the
+            default substep stays stable under bang-bang couples at the calibrated bound,
+            ``tests/test_arms.py``).
     """
 
     spec: ArmSpec = SHORT_ARM
@@ -448,23 +454,6 @@ class ElasticArm(Robot):
         self._coef_r = np.exp(-gamma * inv_moi * self.substep_dt)
         self._fixed_pos = rod.position_collection[..., 0].copy()
         self._fixed_dir = rod.director_collection[..., 0].copy()
-
-    # -- inputs -----------------------------------------------------------------------
-    def check_input(self, u) -> tuple[np.ndarray, int]:
-        """Validate ``u`` [N m] and clip each point's couple magnitude to the bound.
-
-        Returns the clipped input and the number of components it changed. Raises
-        ``ValueError`` on a wrong shape or a non-finite value.
-        """
-        super().check_input(u)  # shape and finiteness
-        u = np.array(u, dtype=float)
-        pairs = u.reshape(self.n_points, 2)
-        mag = np.hypot(pairs[:, 0], pairs[:, 1])
-        over = mag > self.torque_limit
-        clipped = pairs.copy()
-        clipped[over] *= (self.torque_limit / mag[over])[:, None]
-        clipped = clipped.reshape(-1)
-        return clipped, int(np.count_nonzero(clipped != u))
 
     # -- the contract -----------------------------------------------------------------
     def reset(self) -> None:
@@ -622,8 +611,8 @@ class ElasticArm(Robot):
 
         Bounded least squares over :meth:`static_tip` of the tip error / L plus
         ``reg`` * u / bound (the inputs are redundant: this picks the smallest couples
-        among the near-optimal ones; it moves the tip by ~reg^2 L), started at ``u0``;
-        the result is clipped onto the per-point magnitude disks.
+        among the near-optimal ones; it moves the tip by ~reg^2 L), started at ``u0``,
+        within the input box.
         """
         z = np.asarray(z, dtype=float)
         s, L = self.torque_limit, self.length_scale
@@ -670,7 +659,7 @@ class ElasticArm(Robot):
 
 
 class ShortArm(ElasticArm):
-    """The short arm: 1 m, E 10 MPa, nu 7 kg/(m s), 3 couple points, |couple| <= 15 N m."""
+    """The short arm: 1 m, E 10 MPa, nu 7 kg/(m s), 3 couple points, |u_i| <= 45 N m."""
 
     spec = SHORT_ARM
     name = "short_arm"
@@ -678,7 +667,7 @@ class ShortArm(ElasticArm):
 
 
 class LongArm(ElasticArm):
-    """The long arm: 3 m, E 20 MPa, nu 5 kg/(m s), 4 couple points, |couple| <= 3 N m."""
+    """The long arm: 3 m, E 20 MPa, nu 5 kg/(m s), 4 couple points, |u_i| <= 20 N m."""
 
     spec = LONG_ARM
     name = "long_arm"
@@ -689,13 +678,13 @@ def free_vibration(cls: type[ElasticArm], n_elem: int, periods: float) -> tuple[
     """Times [s] and tips [m] of the undamped arm released from a small static bend.
 
     The bend is the damped arm's equilibrium under equal binormal couples of 5% of
-    the bound split over the points (the tip-force-like shape, close to mode 1); the
+    the paper's bound (``spec.seed_torque_limit``) split over the points (the tip-force-like shape, close to mode 1); the
     series covers ``periods`` Euler-Bernoulli periods. Used to check the first bending
     frequency against beam theory.
     """
     damped = cls(n_elem=n_elem)
     u = np.zeros(damped.n_u)
-    u[1::2] = 0.05 * damped.torque_limit / damped.n_points
+    u[1::2] = 0.05 * damped.spec.seed_torque_limit / damped.n_points
     arm = cls(n_elem=n_elem, damping=False)
     arm.state = damped.equilibrium(u)
     n = int(periods / arm.spec.euler_bernoulli_frequency() / arm.dt)

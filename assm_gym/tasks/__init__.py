@@ -22,11 +22,12 @@ TASKS = {
     "pendulum_random": partial(PerlinBox, randomized=True),
     "pendulum_track": PerlinBox,
     "trunk_random": partial(SphericalRandom, randomized=True),
-    # caps inside each arm's reachable static workspace (benchmarks/arm_validation.py)
-    "short_arm_random": partial(PerlinCap, sphere_radius=0.995, max_polar=0.306, speed=0.2,
-                                randomized=True),
-    "long_arm_random": partial(PerlinCap, sphere_radius=3.0, max_polar=0.12, speed=0.1,
-                               randomized=True),
+    # caps within 1 cm of each arm's static workspace at the calibrated couple bound,
+    # out to polar angles beyond the arm tracks' (benchmarks/arm_workspace.py, docs/arms.md)
+    "short_arm_random": partial(PerlinCap, sphere_radius=0.995, max_polar=1.05, shrink=0.13,
+                                speed=0.2, randomized=True),
+    "long_arm_random": partial(PerlinCap, sphere_radius=2.995, max_polar=0.9, shrink=0.13,
+                               speed=0.1, randomized=True),
 }
 
 

@@ -230,11 +230,14 @@ class PerlinBox(Task):
 
 @dataclass(frozen=True)
 class PerlinCap(Task):
-    """Random smooth track on a spherical cap about the base (the arms' random targets).
+    """Random smooth track on a cap of revolution about the base (the arms' random targets).
 
-    Direction: polar angle ``max_polar`` * |(a, b)|, azimuth atan2(b, a), with (a, b)
-    jointly scaled Perlin signals; distance ``sphere_radius`` from the base [m]; starts
-    at (0, 0, sphere_radius). Duration set so that the mean speed is ``speed``.
+    Direction: polar angle phi = ``max_polar`` * |(a, b)|, azimuth atan2(b, a), with (a, b)
+    jointly scaled Perlin signals; distance from the base R (1 - ``shrink`` phi^2) [m]
+    with R = ``sphere_radius`` (``shrink`` = 0: a spherical cap; > 0 follows the arms'
+    static workspace, a shell that draws inwards as the arm bends,
+    ``benchmarks/arm_workspace.py``); starts at (0, 0, R). Duration set so that the mean
+    speed is ``speed``.
     """
 
     name, robot, units = "perlin_cap", "arm", "m"
@@ -242,6 +245,7 @@ class PerlinCap(Task):
     max_polar: float = 0.6     # [rad]
     speed: float = 0.5         # [m/s]
     n_cells: int = 6
+    shrink: float = 0.0        # [1/rad^2]
 
     def __post_init__(self):
         _set(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
@@ -251,5 +255,6 @@ class PerlinCap(Task):
         ab = self._path(t / self.duration)
         phi = self.max_polar * np.linalg.norm(ab, axis=-1)
         psi = np.arctan2(ab[..., 1], ab[..., 0])
-        return self.sphere_radius * np.stack(
+        r = self.sphere_radius * (1.0 - self.shrink * phi ** 2)
+        return r[..., None] * np.stack(
             [np.sin(phi) * np.cos(psi), np.sin(phi) * np.sin(psi), np.cos(phi)], axis=-1)
