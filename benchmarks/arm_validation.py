@@ -47,7 +47,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from assm_gym.robots.arm import LongArm, ShortArm, _static_sweep, free_vibration  # noqa: E402
+from assm_gym.robots.arm import LongArm, ShortArm, free_vibration, static_sweep  # noqa: E402
 from assm_gym.tasks.tracks import PerlinCap, Spiral, Trifolium  # noqa: E402
 
 FIGURES = Path(__file__).resolve().parent / "figures"
@@ -178,7 +178,7 @@ def aligned_polar(arm, magnitude: float) -> float:
     c = np.zeros((3, arm.n_elem))
     for e in arm.couple_elements:
         c[1, e] += magnitude
-    _, _, x, ok = _static_sweep(c, np.ascontiguousarray(rod.bend_matrix),
+    _, _, x, ok = static_sweep(c, np.ascontiguousarray(rod.bend_matrix),
                                 rod.rest_voronoi_lengths, rod.rest_lengths,
                                 arm._fixed_dir, arm._fixed_pos)
     tip = x[:, -1]

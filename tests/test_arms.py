@@ -135,6 +135,27 @@ def test_state_restores_the_rod_exactly():
 
 
 @pytest.mark.parametrize("cls", [ShortArm, LongArm])
+def test_same_inputs_give_bit_identical_trajectories(cls):
+    """Two fresh arms (and one arm after reset) under the same clipped random couples:
+    the same states bit for bit (the fused loop's grouped arguments are views of the
+    rod, so a state assignment in between changes nothing either)."""
+    rng = np.random.default_rng(21)
+    a, b = cls(), cls()
+    us = [_random_couples(a, rng, 1.2) for _ in range(40)]
+    first = []
+    for u in us:
+        assert a.step(u) == b.step(u)
+        np.testing.assert_array_equal(a.state, b.state)
+        first.append(a.state)
+    a.reset()
+    a.state = a.state            # an in-place assignment keeps the fused loop's views
+    for u, s in zip(us, first):
+        a.step(u)
+        np.testing.assert_array_equal(a.state, s)
+    assert np.linalg.norm(a.tip() - np.array([0, 0, a.length_scale])) > 0.05 * a.length_scale
+
+
+@pytest.mark.parametrize("cls", [ShortArm, LongArm])
 def test_fast_path_matches_the_public_stepper(cls):
     """The jitted substep loop against PyElastica's PositionVerlet.step, 2 s of random,
     partly clipped couples: equal to 1e-10 (they differ only in the last bits of

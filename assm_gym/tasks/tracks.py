@@ -75,10 +75,16 @@ class SphericalRandom(Task):
         return np.concatenate([ab, z[..., None]], axis=-1)
 
 
-def _constant_speed_polyline(points: np.ndarray, t: np.ndarray, duration: float) -> np.ndarray:
-    """Points along a polyline traversed at constant speed over ``duration``."""
+def _arclengths(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length at each vertex of a polyline (0 first), computed once per task."""
     seg = np.linalg.norm(np.diff(points, axis=0), axis=-1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def _constant_speed_polyline(points: np.ndarray, s: np.ndarray, t: np.ndarray,
+                             duration: float) -> np.ndarray:
+    """Points along a polyline (vertices ``points``, arc lengths ``s``) traversed at
+    constant speed over ``duration``."""
     q = t / duration * s[-1]
     return np.stack([np.interp(q, s, points[:, k]) for k in range(points.shape[1])], axis=-1)
 
@@ -102,6 +108,7 @@ class Pacman(Task):
     speed: float = 22.9       # [mm/s]
     n_obstacles: int = 0
     _points: np.ndarray = field(init=False, repr=False, compare=False, default=None)
+    _arclen: np.ndarray = field(init=False, repr=False, compare=False, default=None)
     _obstacles: tuple = field(init=False, repr=False, compare=False, default=())
 
     def __post_init__(self):
@@ -111,7 +118,7 @@ class Pacman(Task):
                         np.full_like(phi, self.height)], axis=-1)
         pts = np.vstack([np.zeros(3), arc, np.zeros(3)])
         length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=-1)))
-        _set(self, _points=pts, duration=length / self.speed)
+        _set(self, _points=pts, _arclen=_arclengths(pts), duration=length / self.speed)
         rng = np.random.default_rng(self.seed)
         obstacles = []
         for _ in range(self.n_obstacles):
@@ -127,7 +134,7 @@ class Pacman(Task):
         return self._obstacles
 
     def _gamma(self, t):
-        return _constant_speed_polyline(self._points, t, self.duration)
+        return _constant_speed_polyline(self._points, self._arclen, t, self.duration)
 
 
 def pacman_obstacles(seed: int = 0, **kw) -> Pacman:
@@ -191,7 +198,9 @@ class Spiral(Task):
             return float(np.sum(np.linalg.norm(np.diff(curve(turns), axis=0), axis=-1)))
 
         turns = brentq(lambda n: length(n) - self.target_length, 0.1, 10.0, xtol=1e-10)
-        _set(self, _table=(turns, curve(turns)), duration=self.target_length / self.speed)
+        points = curve(turns)
+        _set(self, _table=(turns, points, _arclengths(points)),
+             duration=self.target_length / self.speed)
 
     @property
     def turns(self) -> float:
@@ -202,7 +211,7 @@ class Spiral(Task):
         return 0.175
 
     def _gamma(self, t):
-        return _constant_speed_polyline(self._table[1], t, self.duration)
+        return _constant_speed_polyline(self._table[1], self._table[2], t, self.duration)
 
 
 # ------------------------------------------------------------------- random targets

@@ -54,11 +54,13 @@ PRESETS: dict[str, dict] = {
     "trunk": dict(static="levels", n_static=25, levels=[0.0, 100.0, 250.0], n_decays=10,
                   n_test=2, t_decay=2.5, t_push=0.3, push=0.3, t_ctrl=6.0, delta=50.0,
                   knot_dt=0.1, t_large=30.0, delta_large=250.0, settle=0.0),
+    # arms: static points uniform (Latin hypercube) in the calibrated input box; the
+    # controlled runs' |u_d| is 10% of the bound (4.5 of 45 N m, 2 of 20 N m)
     "short_arm": dict(static="random", n_static=60, n_decays=8, n_test=2, t_decay=2.5,
-                      t_push=0.5, push=0.3, t_ctrl=10.0, delta=1.5, knot_dt=0.2,
+                      t_push=0.5, push=0.3, t_ctrl=10.0, delta=4.5, knot_dt=0.2,
                       t_large=40.0, delta_large="auto", settle=0.0),
     "long_arm": dict(static="random", n_static=40, n_decays=8, n_test=2, t_decay=6.0,
-                     t_push=1.0, push=0.3, t_ctrl=15.0, delta=0.3, knot_dt=0.5,
+                     t_push=1.0, push=0.3, t_ctrl=15.0, delta=2.0, knot_dt=0.5,
                      t_large=40.0, delta_large="auto", settle=0.0),
 }
 GENERIC = dict(static="random", n_static=16, n_decays=3, n_test=1, t_decay=5.0, t_push=1.0,

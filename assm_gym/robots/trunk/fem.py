@@ -47,6 +47,10 @@ import numpy as np
 from scipy import sparse
 from scipy.linalg.lapack import dpbtrf, dpbtrs
 
+from ..linalg3 import cross_mat as _cross_mat
+from ..linalg3 import mat_to_quat as _mat_to_quat
+from ..linalg3 import quat_to_mat as _quat_to_mat
+
 
 def lame(E: float, nu: float) -> tuple[float, float]:
     """Lame parameters (mu, lam) [kPa = kg/(mm s^2)] from Young's modulus E [kPa]
@@ -64,55 +68,6 @@ def reference_gradients(nodes: np.ndarray, tets: np.ndarray):
     g[:, 1:] = Dinv
     g[:, 0] = -Dinv.sum(axis=1)
     return np.ascontiguousarray(g), vol
-
-
-# ---------------------------------------------------------------------------
-# small 3x3 helpers (numba)
-# ---------------------------------------------------------------------------
-@nb.njit(cache=True, inline="always")
-def _quat_to_mat(q, R):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R[0, 0] = 1 - 2 * (y * y + z * z)
-    R[0, 1] = 2 * (x * y - w * z)
-    R[0, 2] = 2 * (x * z + w * y)
-    R[1, 0] = 2 * (x * y + w * z)
-    R[1, 1] = 1 - 2 * (x * x + z * z)
-    R[1, 2] = 2 * (y * z - w * x)
-    R[2, 0] = 2 * (x * z - w * y)
-    R[2, 1] = 2 * (y * z + w * x)
-    R[2, 2] = 1 - 2 * (x * x + y * y)
-
-
-@nb.njit(cache=True)
-def _mat_to_quat(R, q):
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0:
-        s = np.sqrt(tr + 1.0) * 2
-        q[0] = 0.25 * s
-        q[1] = (R[2, 1] - R[1, 2]) / s
-        q[2] = (R[0, 2] - R[2, 0]) / s
-        q[3] = (R[1, 0] - R[0, 1]) / s
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2]) * 2
-        q[0] = (R[2, 1] - R[1, 2]) / s
-        q[1] = 0.25 * s
-        q[2] = (R[0, 1] + R[1, 0]) / s
-        q[3] = (R[0, 2] + R[2, 0]) / s
-    elif R[1, 1] > R[2, 2]:
-        s = np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2]) * 2
-        q[0] = (R[0, 2] - R[2, 0]) / s
-        q[1] = (R[0, 1] + R[1, 0]) / s
-        q[2] = 0.25 * s
-        q[3] = (R[1, 2] + R[2, 1]) / s
-    else:
-        s = np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1]) * 2
-        q[0] = (R[1, 0] - R[0, 1]) / s
-        q[1] = (R[0, 2] + R[2, 0]) / s
-        q[2] = (R[1, 2] + R[2, 1]) / s
-        q[3] = 0.25 * s
-    n = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    for i in range(4):
-        q[i] /= n
 
 
 @nb.njit(cache=True)
@@ -329,19 +284,6 @@ def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fi
                                 val += gg
                             ab[base + k] += val
     return jmin
-
-
-@nb.njit(cache=True, inline="always")
-def _cross_mat(a, C):
-    C[0, 0] = 0.0
-    C[0, 1] = -a[2]
-    C[0, 2] = a[1]
-    C[1, 0] = a[2]
-    C[1, 1] = 0.0
-    C[1, 2] = -a[0]
-    C[2, 0] = -a[1]
-    C[2, 1] = a[0]
-    C[2, 2] = 0.0
 
 
 @nb.njit(cache=True)
