@@ -2,8 +2,7 @@
 
 For each arm and n_elem (default 20 and 50) and both integrators (the jitted substep
 loop ``fast``, the default, and PyElastica's public ``PositionVerlet.step`` loop),
-holds random couples (uniform in each point's magnitude disk, a new draw every control
-step) for ``--seconds`` of simulated time, ``--repeats`` times, and prints the median
+holds random couples (uniform in the input box, a new draw every control step) for ``--seconds`` of simulated time, ``--repeats`` times, and prints the median
 and best wall-clock RTF and the RTF by process CPU time (less sensitive to other
 jobs on a shared machine). Ends with ``short_arm_rtf=<v>`` and ``long_arm_rtf=<v>``:
 the median wall-clock RTF of the default robot (fast path, n_elem 20).
@@ -26,9 +25,8 @@ from assm_gym.robots.arm import LongArm, ShortArm  # noqa: E402
 
 
 def random_couples(arm, rng) -> np.ndarray:
-    r = arm.torque_limit * np.sqrt(rng.uniform(size=arm.n_points))
-    a = rng.uniform(0.0, 2 * np.pi, arm.n_points)
-    return np.stack([r * np.cos(a), r * np.sin(a)], axis=1).ravel()
+    """Couples uniform in the input box [N m]."""
+    return arm.torque_limit * rng.uniform(-1.0, 1.0, arm.n_u)
 
 
 def measure(cls, n_elem: int, fast: bool, seconds: float, repeats: int) -> dict:

@@ -23,11 +23,12 @@ TASKS = {
     "pendulum_track": PerlinBox,
     "trunk_random": partial(SphericalRandom, randomized=True),
     # caps within 1 cm of each arm's static workspace at the calibrated couple bound,
-    # out to polar angles beyond the arm tracks' (benchmarks/arm_workspace.py, docs/arms.md)
+    # out to polar angles beyond the arm tracks' (benchmarks/arm_workspace.py, docs/arms.md);
+    # speeds: 0.2 L/s short, 0.1 L/s long (about 40 s and 75 s episodes)
     "short_arm_random": partial(PerlinCap, sphere_radius=0.995, max_polar=1.05, shrink=0.13,
                                 speed=0.2, randomized=True),
     "long_arm_random": partial(PerlinCap, sphere_radius=2.995, max_polar=0.9, shrink=0.13,
-                               speed=0.1, randomized=True),
+                               speed=0.3, randomized=True),
 }
 
 
