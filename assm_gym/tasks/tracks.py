@@ -79,10 +79,16 @@ class SphericalRandom(Task):
         return np.concatenate([ab, z[..., None]], axis=-1)
 
 
-def _constant_speed_polyline(points: np.ndarray, t: np.ndarray, duration: float) -> np.ndarray:
-    """Points along a polyline traversed at constant speed over ``duration``."""
+def _arclengths(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length at each vertex of a polyline (0 first), computed once per task."""
     seg = np.linalg.norm(np.diff(points, axis=0), axis=-1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def _constant_speed_polyline(points: np.ndarray, s: np.ndarray, t: np.ndarray,
+                             duration: float) -> np.ndarray:
+    """Points along a polyline (vertices ``points``, arc lengths ``s``) traversed at
+    constant speed over ``duration``."""
     q = t / duration * s[-1]
     return np.stack([np.interp(q, s, points[:, k]) for k in range(points.shape[1])], axis=-1)
 
@@ -106,6 +112,7 @@ class Pacman(Task):
     speed: float = 22.9       # [mm/s]
     n_obstacles: int = 0
     _points: np.ndarray = field(init=False, repr=False, compare=False, default=None)
+    _arclen: np.ndarray = field(init=False, repr=False, compare=False, default=None)
     _obstacles: tuple = field(init=False, repr=False, compare=False, default=())
 
     def __post_init__(self):
@@ -115,7 +122,7 @@ class Pacman(Task):
                         np.full_like(phi, self.height)], axis=-1)
         pts = np.vstack([np.zeros(3), arc, np.zeros(3)])
         length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=-1)))
-        _set(self, _points=pts, duration=length / self.speed)
+        _set(self, _points=pts, _arclen=_arclengths(pts), duration=length / self.speed)
         rng = np.random.default_rng(self.seed)
         obstacles = []
         for _ in range(self.n_obstacles):
@@ -131,7 +138,7 @@ class Pacman(Task):
         return self._obstacles
 
     def _gamma(self, t):
-        return _constant_speed_polyline(self._points, t, self.duration)
+        return _constant_speed_polyline(self._points, self._arclen, t, self.duration)
 
 
 def pacman_obstacles(seed: int = 0, **kw) -> Pacman:
@@ -195,7 +202,9 @@ class Spiral(Task):
             return float(np.sum(np.linalg.norm(np.diff(curve(turns), axis=0), axis=-1)))
 
         turns = brentq(lambda n: length(n) - self.target_length, 0.1, 10.0, xtol=1e-10)
-        _set(self, _table=(turns, curve(turns)), duration=self.target_length / self.speed)
+        points = curve(turns)
+        _set(self, _table=(turns, points, _arclengths(points)),
+             duration=self.target_length / self.speed)
 
     @property
     def turns(self) -> float:
@@ -206,7 +215,7 @@ class Spiral(Task):
         return 0.175
 
     def _gamma(self, t):
-        return _constant_speed_polyline(self._table[1], t, self.duration)
+        return _constant_speed_polyline(self._table[1], self._table[2], t, self.duration)
 
 
 # ------------------------------------------------------------------- random targets
@@ -234,11 +243,14 @@ class PerlinBox(Task):
 
 @dataclass(frozen=True)
 class PerlinCap(Task):
-    """Random smooth track on a spherical cap about the base (the arms' random targets).
+    """Random smooth track on a cap of revolution about the base (the arms' random targets).
 
-    Direction: polar angle ``max_polar`` * |(a, b)|, azimuth atan2(b, a), with (a, b)
-    jointly scaled Perlin signals; distance ``sphere_radius`` from the base [m]; starts
-    at (0, 0, sphere_radius). Duration set so that the mean speed is ``speed``.
+    Direction: polar angle phi = ``max_polar`` * |(a, b)|, azimuth atan2(b, a), with (a, b)
+    jointly scaled Perlin signals; distance from the base R (1 - ``shrink`` phi^2) [m]
+    with R = ``sphere_radius`` (``shrink`` = 0: a spherical cap; > 0 follows the arms'
+    static workspace, a shell that draws inwards as the arm bends,
+    ``benchmarks/arm_workspace.py``); starts at (0, 0, R). Duration set so that the mean
+    speed is ``speed``.
     """
 
     name, robot, units = "perlin_cap", "arm", "m"
@@ -246,6 +258,7 @@ class PerlinCap(Task):
     max_polar: float = 0.6     # [rad]
     speed: float = 0.5         # [m/s]
     n_cells: int = 6
+    shrink: float = 0.0        # [1/rad^2]
 
     def __post_init__(self):
         _set(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
@@ -255,5 +268,6 @@ class PerlinCap(Task):
         ab = self._path(t / self.duration)
         phi = self.max_polar * np.linalg.norm(ab, axis=-1)
         psi = np.arctan2(ab[..., 1], ab[..., 0])
-        return self.sphere_radius * np.stack(
+        r = self.sphere_radius * (1.0 - self.shrink * phi ** 2)
+        return r[..., None] * np.stack(
             [np.sin(phi) * np.cos(psi), np.sin(phi) * np.sin(psi), np.cos(phi)], axis=-1)
