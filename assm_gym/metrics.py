@@ -1,4 +1,4 @@
-"""Every score of the suite, in one place (definitions: the paper's section 5 and tasks.md).
+"""Every score of the suite, in one place (definitions: docs/tasks.md, "Scores").
 
 All functions take plain arrays: times ``t`` (n,) [s], tips ``z`` and targets ``gamma``
 (n, w) in workspace units. They never read rewards.
@@ -56,22 +56,33 @@ def tube_fraction(z, track_points, radius: float) -> float:
     return float(np.mean(dist <= radius))
 
 
-def nmte(y_pred, y_true) -> float:
-    """Normalised mean trajectory error of one trajectory, percent.
+def nmte_each(y_pred, y_true) -> np.ndarray:
+    """Normalised mean trajectory error [%] of each trajectory of a batch (..., T, n) -> (...).
 
-    Mean over samples of ||y_pred - y_true|| divided by max ||y_true||.
+    Per trajectory: the mean over its T samples of ||y_pred - y_true|| divided by the
+    largest ||y_true|| of that trajectory. A 1-D array (T,) is one trajectory of scalars.
+    Raises ``ValueError`` where a true trajectory is identically zero (no scale).
     """
-    y_pred, y_true = np.atleast_2d(y_pred), np.atleast_2d(y_true)
-    scale = np.max(np.linalg.norm(y_true, axis=-1))
-    if scale == 0:
-        raise ValueError("nmte: the true trajectory is identically zero")
-    return float(100.0 * np.mean(np.linalg.norm(y_pred - y_true, axis=-1)) / scale)
+    y_pred, y_true = np.asarray(y_pred, float), np.asarray(y_true, float)
+    if y_true.ndim == 1:
+        y_true, y_pred = y_true[:, None], y_pred[:, None]
+    scale = np.linalg.norm(y_true, axis=-1).max(axis=-1)
+    if np.any(scale == 0):
+        raise ValueError("nmte: a true trajectory is identically zero")
+    return 100.0 * np.linalg.norm(y_pred - y_true, axis=-1).mean(axis=-1) / scale
+
+
+def nmte(y_pred, y_true) -> float:
+    """NMTE [%] (:func:`nmte_each`) of one trajectory (T, n), or its mean over a batch
+    (B, T, n) or over lists of trajectories of unequal lengths."""
+    if isinstance(y_true, (list, tuple)):
+        return float(np.mean([nmte(p, q) for p, q in zip(y_pred, y_true)]))
+    return float(np.mean(nmte_each(y_pred, y_true)))
 
 
 def mean_nmte(pairs: Iterable[tuple[np.ndarray, np.ndarray]]) -> float:
     """NMTE averaged over trajectories, from (y_pred, y_true) pairs, percent."""
-    values = [nmte(p, q) for p, q in pairs]
-    return float(np.mean(values))
+    return float(np.mean([nmte(p, q) for p, q in pairs]))
 
 
 def mean_speed(t, z) -> float:

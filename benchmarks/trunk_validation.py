@@ -1,10 +1,12 @@
-"""Validation figures of the soft trunk simulator (issue 3, robots.md section 1).
+"""Validation figures of the soft trunk simulator (docs/robots.md, "The soft trunk").
 
 Prints, for the default trunk: the gravity sag; the linearised spectrum at the rest
 state (continuous: M, C = a M + b K_w and the consistent tangent; discrete: the
 finite-difference Jacobian of the implicit step, log(z)/dt), with and without
-gravity; the notch-free cylinder against Euler-Bernoulli (+ Timoshenko shear) at
-three resolutions; the static bowl of inputs drawn from {0, 150, 350} (saved to
+gravity; the notch-free cylinder against Euler-Bernoulli (+ Timoshenko shear) on the
+shipped cross-section and three finer ones, and the trunk's lateral tip compliance without
+gravity against an independent FE library (scikit-fem, quadratic tets) on refined meshes
+(saved to benchmarks/figures/trunk_stiffness.png); the static bowl of inputs drawn from {0, 150, 350} (saved to
 benchmarks/figures/trunk_workspace.png); a free decay and its spectrum (saved to
 benchmarks/figures/trunk_free_decay.png); determinism and bad-input checks. Ends
 with name=value lines.
@@ -65,18 +67,13 @@ def pair(vals):
     return v, float(v.real.mean()), float(v.imag.mean())
 
 
-def cylinder_ratio(n_rings, ds, E=450.0, nu=0.45, radius=10.0):
-    from assm_gym.robots.trunk.beam_check import cylinder_beam_ratio
-    return cylinder_beam_ratio(n_rings, ds, E=E, nu=nu, radius=radius)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-static", type=int, default=100,
                     help="static states for the bowl (default 100, as the paper)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the bowl's inputs")
     ap.add_argument("--skip-cylinder", action="store_true",
-                    help="skip the cylinder convergence (its finest mesh is slow)")
+                    help="skip the stiffness checks (their finest meshes are slow)")
     args = ap.parse_args()
     import matplotlib
     matplotlib.use("Agg")
@@ -107,7 +104,7 @@ def main() -> None:
     _, re0, im0 = pair(ev0)
     print(f"continuous spectrum, bending pair: {np.round(ev, 3)}  "
           f"(paper -1.58+-10.88i, -1.77+-11.04i; reference FE -1.5+-10.2i)")
-    print(f"  without gravity: {np.round(ev0, 3)}  (robots.md: near 5 rad/s)")
+    print(f"  without gravity: {np.round(ev0, 3)}  (docs/robots.md: the reference FE model is near 5 rad/s)")
     slow = robot.linear_spectrum(k=6, sigma=-15.0)
     print(f"  near -15 (the overdamped branch; paper: a real -19.5): {np.round(np.sort_complex(slow), 3)}")
     evd = discrete_spectrum(robot, k=6)
@@ -118,16 +115,62 @@ def main() -> None:
                trunk_pair_re_discrete=red, trunk_pair_im_discrete=imd,
                trunk_pair_re_nogravity=re0, trunk_pair_im_nogravity=im0)
 
-    # -- cylinder ---------------------------------------------------------------------
+    # -- beam check and stiffness against a converged reference (no gravity) -----------------
     if not args.skip_cylinder:
-        for name, (nr, ds) in (("coarse", (2, 5.0)), ("mid", (3, 3.3)), ("fine", (4, 2.5))):
-            ratio, nn = cylinder_ratio(nr, ds)
-            print(f"cylinder r = 10 mm, L = 175 mm free, {name} ({nn} nodes): "
-                  f"Euler-Bernoulli+shear / FE tip deflection = {ratio:.3f}")
+        from assm_gym.robots.trunk.beam_check import (cylinder_beam_ratio, reference_tip_compliance,
+                                                      tip_compliance)
+        cyl = []
+        for name, (nr, ds) in (("shipped", ((8,), 11.0)), ("2rings", (2, 5.0)),
+                               ("3rings", (3, 3.3)), ("4rings", (4, 2.5))):
+            ratio, nn = cylinder_beam_ratio(nr, ds)
+            cyl.append((nn, ratio))
+            print(f"cylinder r = 10 mm, L = 175 mm free, {name} cross-section (n_rings={nr}, "
+                  f"ds={ds} mm, {nn} nodes): Euler-Bernoulli+shear / FE tip deflection = {ratio:.3f}")
             out[f"cylinder_ratio_{name}"] = ratio
-        r00, _ = cylinder_ratio(2, 5.0, nu=0.0)
-        print(f"  coarse with nu = 0 (no volumetric locking): {r00:.3f}")
-        out["cylinder_ratio_coarse_nu0"] = r00
+        r00, _ = cylinder_beam_ratio((8,), 11.0, nu=0.0)
+        print(f"  shipped cross-section with nu = 0 (no volumetric locking): {r00:.3f}")
+        out["cylinder_ratio_shipped_nu0"] = r00
+        c_ship, n_ship = tip_compliance()
+        print(f"trunk lateral tip compliance without gravity, shipped mesh ({n_ship} nodes): "
+              f"{c_ship:.3f} mm/mN")
+        ours = [(n_ship, c_ship)]
+        for kw in (dict(n_rings=2, ds=5.0, ds_flank=0.8), dict(n_rings=3, ds=4.0, ds_flank=0.6)):
+            c, nn = tip_compliance(**kw)
+            ours.append((nn, c))
+            print(f"  this FE refined {kw} ({nn} nodes): {c:.3f} mm/mN")
+        ref = []
+        for kw in (dict(n_rings=(8,), ds=11.0, ds_flank=1.15), dict(n_rings=2, ds=5.0, ds_flank=0.8),
+                   dict(n_rings=3, ds=4.0, ds_flank=0.6)):
+            c, nn = reference_tip_compliance(**kw)
+            ref.append((nn, c))
+            print(f"  scikit-fem P2 tets {kw} ({nn} P2 nodes): {c:.3f} mm/mN")
+        c_ref = ref[-1][1]
+        print(f"  the shipped mesh is {c_ref / c_ship:.2f} times stiffer in bending than the "
+              f"finest P2 reference (conforming FE is too stiff, so the converged factor is at "
+              f"least this); with gravity it is calibrated to the paper's spectrum instead")
+        out["trunk_compliance_shipped_mm_per_mN"] = c_ship
+        out["trunk_compliance_reference_mm_per_mN"] = c_ref
+        out["trunk_stiffness_over_reference"] = c_ref / c_ship
+        os.makedirs(FIG, exist_ok=True)
+        fig, axs = plt.subplots(1, 2, figsize=(10, 3.8))
+        n_c, r_c = zip(*cyl)
+        axs[0].semilogx(n_c, r_c, "o-")
+        axs[0].semilogx(n_c[:1], r_c[:1], "r*", ms=14, label="shipped cross-section")
+        axs[0].axhline(1.0, color="k", lw=0.8)
+        axs[0].set_xlabel("nodes"); axs[0].set_ylabel("beam theory / FE deflection")
+        axs[0].set_title("notch-free cylinder, no gravity"); axs[0].legend()
+        for pts, lab, sty in ((ours, "this FE (linear tets, B-bar)", "o-"),
+                              (ref, "scikit-fem P2 tets", "s-")):
+            nn, cc = zip(*pts)
+            axs[1].semilogx(nn, cc, sty, label=lab)
+        axs[1].semilogx([n_ship], [c_ship], "r*", ms=14, label="shipped mesh")
+        axs[1].set_xlabel("nodes"); axs[1].set_ylabel("tip compliance [mm/mN]")
+        axs[1].set_title("notched trunk, lateral tip load, no gravity"); axs[1].legend(fontsize=8)
+        fig.tight_layout()
+        path = os.path.join(FIG, "trunk_stiffness.png")
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        print(f"  saved {path}")
 
     # -- the static bowl -----------------------------------------------------------------
     rng = np.random.default_rng(args.seed)

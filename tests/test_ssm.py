@@ -12,7 +12,8 @@ from controllers.ssm import (MIDW, QPR, AdiabaticSSM, FirstOrderSSM, SSMFileErro
                              ZerothOrderSSM, delay_embed, delay_unembed, fit_static,
                              finite_difference, load_dataset, load_model, monomial_exponents,
                              monomials, monomials_jacobian, probe)
-from controllers.ssm.features import current_selector, monomial_index, nmte
+from assm_gym.metrics import nmte
+from controllers.ssm.features import current_selector, monomial_index
 from controllers.ssm.fileio import atomic_write_npz, read_npz
 from controllers.ssm.validate import open_loop_validation, pendulum_adiabatic_test
 
@@ -235,6 +236,35 @@ def test_model_files_round_trip_and_reject_wrong_files(pendulum_models, pendulum
     atomic_write_npz(tmp_path / "v99.npz", meta2, arrays)
     with pytest.raises(SSMFileError, match="version"):
         load_model(tmp_path / "v99.npz")
+
+
+@pytest.mark.parametrize("variant, name, cut", [("zeroth", "W0", 1), ("zeroth", "R0", 1),
+                                               ("adiabatic", "V0", 0), ("adiabatic", "Z_nodes", 1)])
+def test_model_file_arrays_must_fit_the_header(pendulum_models, tmp_path, variant, name, cut):
+    """A file whose array lacks a row or column (rewritten with a valid hash) is refused on
+    load with SSMFileError naming the array, not at first use deep inside numpy."""
+    _, _, models = pendulum_models
+    models[variant].save(tmp_path / "ok.npz")
+    meta, arrays = read_npz(tmp_path / "ok.npz", "assm_model", (1,))
+    arrays[name] = np.delete(arrays[name], -1, axis=cut)
+    atomic_write_npz(tmp_path / "short.npz", {k: v for k, v in meta.items() if k != "hash"}, arrays)
+    with pytest.raises(SSMFileError, match=name):
+        load_model(tmp_path / "short.npz")
+    assert load_model(tmp_path / "ok.npz").W0_.shape == models[variant].W0_.shape
+
+
+def test_get_params_follows_the_constructor_and_rk4_is_fourth_order():
+    import inspect
+
+    from controllers.ssm import rk4
+    names = [p for p in inspect.signature(AdiabaticSSM.__init__).parameters if p != "self"]
+    m = AdiabaticSSM(dim=3, midw_k=5, forcing="interpolated")
+    assert list(m.get_params()) == names and m.get_params()["midw_k"] == 5
+    assert type(m)(**m.get_params()).get_params() == m.get_params()
+    err = [abs(rk4(lambda k, r: -r, np.ones(1), n, 1.0 / n)[-1, 0] - np.exp(-1.0)) for n in (5, 10)]
+    assert 12 < err[0] / err[1] < 20                         # halving h: error / 2^4
+    r = rk4(lambda k, r: -r + np.array([[0.0], [1.0]]), np.zeros(1), 3, 0.1)   # broadcast batch
+    assert r.shape == (2, 4, 1) and np.all(r[0] == 0) and r[1, -1, 0] > 0.25
 
 
 def test_local_model_jacobians_are_analytic_and_exact(pendulum_models):

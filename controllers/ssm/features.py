@@ -1,4 +1,4 @@
-"""Building blocks of SSM learning: monomials, delay embedding, finite differences, NMTE.
+"""Building blocks of SSM learning: monomials, delay embedding, finite differences, RK4.
 
 Pure numpy. Every function here is vectorised over leading axes.
 """
@@ -8,12 +8,6 @@ from functools import lru_cache
 from itertools import combinations_with_replacement
 
 import numpy as np
-
-try:  # the lead's metric, once assm_gym/metrics.py exists (same definition)
-    from assm_gym.metrics import nmte as _nmte_metric  # type: ignore
-except Exception:  # pragma: no cover - until the metrics module lands
-    _nmte_metric = None
-
 
 # -- monomials ------------------------------------------------------------------------
 @lru_cache(maxsize=None)
@@ -210,27 +204,25 @@ def finite_difference(x, dt: float, order: int = 8) -> np.ndarray:
     return out / dt
 
 
-# -- the error metric ------------------------------------------------------------------------
-def nmte(y_pred, y_true) -> float:
-    """NMTE [%]: mean over samples of ||y_pred - y_true|| / max ||y_true||, averaged over
-    trajectories.
+# -- time integration ------------------------------------------------------------------------
+def rk4(f, r0, n_steps: int, dt: float, substeps: int = 1) -> np.ndarray:
+    """Integrate dr/dt = f(k, r) by classical RK4 over ``n_steps`` steps of ``dt`` [s], each
+    cut into ``substeps``; ``k`` is the step index (f holds an input constant over a step).
 
-    Accepts one trajectory (T, n), a batch (B, T, n) or lists of trajectories. One
-    trajectory goes to ``assm_gym.metrics.nmte`` when that module exists (same
-    definition).
+    ``r0`` (..., d); ``f`` may broadcast the state over further batch axes (a batch of
+    input sequences from one start). Returns (..., n_steps + 1, d), the start first.
+    Overflows of a diverging model give inf/NaN, not warnings.
     """
-    if isinstance(y_true, (list, tuple)) or np.ndim(y_true) == 3:
-        return float(np.mean([nmte(a, b) for a, b in zip(y_pred, y_true)]))
-    if _nmte_metric is not None:
-        return float(_nmte_metric(np.asarray(y_pred, float), np.asarray(y_true, float)))
-    return float(nmte_each(y_pred, y_true))
-
-
-def nmte_each(y_pred, y_true) -> np.ndarray:
-    """Per-trajectory NMTE [%] of a batch (..., T, n) -> (...)."""
-    y_pred, y_true = np.asarray(y_pred, float), np.asarray(y_true, float)
-    if y_true.ndim == 1:
-        y_true, y_pred = y_true[:, None], y_pred[:, None]
-    err = np.linalg.norm(y_pred - y_true, axis=-1).mean(axis=-1)
-    scale = np.linalg.norm(y_true, axis=-1).max(axis=-1)
-    return 100.0 * err / np.maximum(scale, 1e-300)
+    r = np.asarray(r0, dtype=float)
+    h = dt / substeps
+    out = [r]
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(n_steps):
+            for _ in range(substeps):
+                k1 = f(k, r)
+                k2 = f(k, r + 0.5 * h * k1)
+                k3 = f(k, r + 0.5 * h * k2)
+                k4 = f(k, r + h * k3)
+                r = r + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            out.append(r)
+    return np.stack(np.broadcast_arrays(*out), axis=-2)

@@ -20,9 +20,10 @@ import numpy as np
 
 from .data import load_dataset
 from .fileio import SSMFileError
-from .models import fit_static, make_model
+from .fitting import StaticSettings, fit_static
+from .models import make_model
 
-# Per-robot learning defaults (methods.md): d, n_w, n_r, delay copies p, truncation, grid.
+# Per-robot learning defaults (docs/methods.md, "Learning"): d, n_w, n_r, delay copies p, truncation, grid.
 LEARN_PRESETS: dict[str, dict] = {
     "double_pendulum": dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=2.0, grid="tip"),
     # trunk: p = 4 delays, MIDW over the static tip (3-D), QPR over the first two reduced
@@ -44,8 +45,6 @@ LEARN_PRESETS: dict[str, dict] = {
     "long_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, stride=5, t_trunc=0.5, grid="tip"),
 }
 GENERIC = dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=0.5, grid="tip")
-STATIC_KEYS = ("dim", "n_w", "n_r", "n_copies", "t_trunc", "t_max", "fd_order", "ridge",
-               "alignment", "stride")
 
 
 def learn(data, variants=("adiabatic", "first", "zeroth"), interpolations=("qpr", "midw"),
@@ -57,7 +56,7 @@ def learn(data, variants=("adiabatic", "first", "zeroth"), interpolations=("qpr"
     """
     s = dict(LEARN_PRESETS.get(preset or data.robot, GENERIC))
     s.update({k: v for k, v in settings.items() if v is not None})
-    fits = fit_static(data, **{k: s[k] for k in STATIC_KEYS if k in s})
+    fits = fit_static(data, StaticSettings.of(s))
     out = {"_fits": fits}
     for v in variants:
         for it in (interpolations if v != "zeroth" else ("qpr",)):

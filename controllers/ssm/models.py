@@ -1,4 +1,5 @@
-"""The aSSM-reduced model and its zeroth- and first-order approximations (seed sec. 2.2-3).
+"""The aSSM-reduced model and its zeroth- and first-order approximations (the paper's
+sections "Adiabatic SSM reduction" and "Approximations"; docs/methods.md, "Interpolation").
 
 All three share one interface (:class:`SSMModel`):
 
@@ -11,7 +12,7 @@ All three share one interface (:class:`SSMModel`):
 - the Jacobians an MPC needs, analytic: ``LocalSSM.jacobians``, ``output_jacobian``,
   ``linearise`` (and a backward-Euler discretisation).
 
-Variants (what is interpolated over the static points, methods.md):
+Variants (what is interpolated over the static points):
 
 - :class:`AdiabaticSSM` (aSSM): V, W, R, B, u_s, y_s of the static SSMs, by MIDW or QPR;
 - :class:`FirstOrderSSM`: the origin's V_0, W_0, R_0 translated to the interpolated
@@ -22,249 +23,25 @@ Tangent-basis alignment (``alignment``): "global" (default) fits every static SS
 origin's chart V_0 (one chart for all points, as the reference code); "procrustes"
 gives each point its own SVD basis rotated onto V_0 by orthogonal Procrustes and refits
 W, R in the rotated basis.
+
+The local model is :mod:`.local`, the static fits :mod:`.fitting`, the file format
+:mod:`.model_io`.
 """
 from __future__ import annotations
 
+import inspect
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from .features import _evaluator, current_selector, monomial_exponents, nmte, nmte_each
-from .fileio import SSMFileError, atomic_write_npz, read_npz, to_jsonable
-from .interp import make_interpolant, procrustes
-from .static import StaticSSM, calibrate_B
+from .features import _evaluator, current_selector, monomial_exponents, rk4
+from .fitting import StaticFits, StaticSettings, fit_static
+from .interp import make_interpolant
+from .local import LocalSSM, Prediction
 
-MODEL_KIND = "assm_model"
-MODEL_VERSION = 1
 VARIANTS = ("adiabatic", "first", "zeroth")
 
 
-# -- the local model ------------------------------------------------------------------------------
-@dataclass
-class Linearisation:
-    """Affine model along a reference (r_k, u_k), k = 0..N-1:
-
-    dr/dt ~ A_k r + B_k u + c_k,   z ~ H_k r + g_k  (u the total input).
-    """
-
-    A: np.ndarray   # (N, d, d)
-    B: np.ndarray   # (N, d, n_u)
-    c: np.ndarray   # (N, d)
-    H: np.ndarray   # (N, n_w, d)
-    g: np.ndarray   # (N, n_w)
-
-    def backward_euler(self, h: float):
-        """Discrete r_{k+1} = A_d r_k + B_d u_{k+1} + c_d with A_d = (I - h A)^-1,
-        B_d = h (I - h A)^-1 B, c_d = h (I - h A)^-1 c (methods.md, GuSTO)."""
-        d = self.A.shape[-1]
-        M = np.linalg.inv(np.eye(d) - h * self.A)
-        return M, h * M @ self.B, h * np.einsum("nij,nj->ni", M, self.c)
-
-
-@dataclass
-class Prediction:
-    """A simulated response: times t (T+1,) [s], reduced r (..., T+1, d), delay vectors y
-    (..., T+1, dim y), tips z (..., T+1, n_w)."""
-
-    t: np.ndarray
-    r: np.ndarray
-    y: np.ndarray
-    z: np.ndarray
-
-
-@dataclass
-class LocalSSM:
-    """One frozen SSM-reduced model (coefficients may carry leading batch axes).
-
-    V (p, d) chart, W (p, m_w) parametrisation, R (d, m_r) reduced dynamics, B (d, n_u)
-    control matrix, u_s (n_u,) static input, y_s (p,) static delay vector, C (n_w, p)
-    the tip selector; ``exps_w``, ``exps_r`` the monomial exponents of W and R.
-    """
-
-    V: np.ndarray
-    W: np.ndarray
-    R: np.ndarray
-    B: np.ndarray
-    u_s: np.ndarray
-    y_s: np.ndarray
-    C: np.ndarray
-    exps_w: np.ndarray
-    exps_r: np.ndarray
-    dt: float
-    _ev_w: object = field(default=None, repr=False)
-    _ev_r: object = field(default=None, repr=False)
-
-    def __post_init__(self):
-        self._ev_w = _evaluator(self.exps_w)
-        self._ev_r = _evaluator(self.exps_r)
-
-    @property
-    def dim(self) -> int:
-        return self.V.shape[-1]
-
-    def reduce(self, y) -> np.ndarray:
-        """r = V^T (y - y_s) for delay vectors y (..., p)."""
-        return np.einsum("...pd,...p->...d", self.V, np.asarray(y, float) - self.y_s)
-
-    def rhs(self, r, u) -> np.ndarray:
-        """dr/dt = R phi_r(r) + B (u - u_s)."""
-        return (np.einsum("...dm,...m->...d", self.R, self._ev_r(np.asarray(r, float)))
-                + np.einsum("...du,...u->...d", self.B, np.asarray(u, float) - self.u_s))
-
-    def jacobians(self, r) -> tuple[np.ndarray, np.ndarray]:
-        """(d rhs / d r, d rhs / d u) = (R Dphi_r(r), B), shapes (..., d, d), (..., d, n_u)."""
-        A = np.einsum("...dm,...mk->...dk", self.R, self._ev_r.jacobian(np.asarray(r, float)))
-        return A, np.broadcast_to(self.B, A.shape[:-2] + self.B.shape[-2:])
-
-    def lift(self, r) -> np.ndarray:
-        """y = y_s + W phi_w(r)."""
-        return self.y_s + np.einsum("...pm,...m->...p", self.W, self._ev_w(np.asarray(r, float)))
-
-    def output(self, r) -> np.ndarray:
-        """The tip z = C (y_s + W phi_w(r))."""
-        return self.lift(r) @ self.C.T
-
-    def output_jacobian(self, r) -> np.ndarray:
-        """d z / d r = C W Dphi_w(r), shape (..., n_w, d)."""
-        J = np.einsum("...pm,...mk->...pk", self.W, self._ev_w.jacobian(np.asarray(r, float)))
-        return np.einsum("wp,...pk->...wk", self.C, J)
-
-    def linearise(self, r_ref, u_ref) -> Linearisation:
-        """The affine model along a reference r_ref (N, d), u_ref (N, n_u)."""
-        r_ref, u_ref = np.atleast_2d(r_ref), np.atleast_2d(u_ref)
-        A, Bm = self.jacobians(r_ref)
-        f = self.rhs(r_ref, u_ref)
-        c = f - np.einsum("nij,nj->ni", A, r_ref) - np.einsum("nij,nj->ni", Bm, u_ref)
-        H = self.output_jacobian(r_ref)
-        g = self.output(r_ref) - np.einsum("nij,nj->ni", H, r_ref)
-        return Linearisation(A, np.array(Bm), c, H, g)
-
-    def step(self, r, u, h: float) -> np.ndarray:
-        """One classical RK4 step of length h with u held."""
-        k1 = self.rhs(r, u)
-        k2 = self.rhs(r + 0.5 * h * k1, u)
-        k3 = self.rhs(r + 0.5 * h * k2, u)
-        k4 = self.rhs(r + h * k3, u)
-        return r + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-    def simulate(self, y0, U, substeps: int = 1, r0=None) -> Prediction:
-        """Predict from the delay vector y0 (..., p) (or r0) under inputs U (..., T, n_u)."""
-        U = np.asarray(U, float)
-        r = self.reduce(y0) if r0 is None else np.asarray(r0, float)
-        T = U.shape[-2]
-        rs = np.empty(np.broadcast_shapes(r.shape[:-1], U.shape[:-2]) + (T + 1, r.shape[-1]))
-        rs[..., 0, :] = r
-        h = self.dt / substeps
-        with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(T):
-                for _ in range(substeps):
-                    r = self.step(r, U[..., k, :], h)
-                rs[..., k + 1, :] = r
-        ys = self.lift_trajectory(rs)
-        return Prediction(np.arange(T + 1) * self.dt, rs, ys, ys @ self.C.T)
-
-    def lift_trajectory(self, rs) -> np.ndarray:
-        """y along trajectories rs (..., T+1, d), coefficients batched over ``...``."""
-        phi = self._ev_w(np.asarray(rs, float))
-        y_s = self.y_s[..., None, :] if self.y_s.ndim > 1 else self.y_s
-        if self.W.ndim == 2:
-            return y_s + phi @ self.W.T
-        return y_s + np.einsum("...pm,...tm->...tp", self.W, phi)
-
-
-# -- the static fits shared by all variants -------------------------------------------------------
-@dataclass
-class StaticFits:
-    """Everything learned per static point from one data set (shared by the variants)."""
-
-    settings: dict
-    ssms: list            # StaticSSM per static point (in the aligned basis)
-    origin: int
-    B: np.ndarray         # (N, d, n_u) aSSM control matrices
-    B_first: np.ndarray   # (N, d, n_u) first-order control matrices (R_0, V_0 fixed)
-    B0: np.ndarray        # (d, n_u) zeroth-order B(0) on large inputs
-    test_nmte: np.ndarray  # (N,) static-SSM test NMTE [%]
-    fit_s: float
-    data_hash: str
-    meta: dict
-
-
-def fit_static(data, dim: int, n_w: int, n_r: int, n_copies: int = 1, t_trunc: float = 0.0,
-               t_max: float | None = None, fd_order: int = 8, ridge: float = 0.0,
-               alignment: str = "global", stride: int = 1) -> StaticFits:
-    """Learn the static SSMs and control matrices of every static point of ``data``."""
-    if alignment not in ("global", "procrustes"):
-        raise ValueError("alignment must be 'global' or 'procrustes'")
-    t0 = time.perf_counter()
-    kw = dict(n_copies=n_copies, t_trunc=t_trunc, t_max=t_max, fd_order=fd_order, ridge=ridge,
-              stride=stride)
-    o = data.origin
-    origin = StaticSSM(dim, n_w, n_r, **kw).fit(data.decays[o])
-    V0 = origin.V_
-    ssms = []
-    for i, d in enumerate(data.decays):
-        if i == o:
-            ssms.append(origin)
-        elif alignment == "global":
-            ssms.append(StaticSSM(dim, n_w, n_r, V=V0, **kw).fit(d))
-        else:
-            own = StaticSSM(dim, n_w, n_r, **kw).fit(d)
-            Vi = own.V_ @ procrustes(own.V_, V0)
-            ssms.append(StaticSSM(dim, n_w, n_r, V=Vi, **kw).fit(d))
-    B, B1 = [], []
-    for i, s in enumerate(ssms):
-        run = data.controlled[i]
-        B.append(s.calibrate(run))
-        B1.append(calibrate_B(run.obs, run.u, run.dt, V0, origin.R_, origin.exps_r_, s.y_s_,
-                              s.u_s_, n_copies, fd_order, stride))
-    L = data.large
-    B0 = calibrate_B(L.obs, L.u, L.dt, V0, origin.R_, origin.exps_r_, origin.y_s_,
-                     origin.u_s_, n_copies, fd_order, stride)
-    test = decay_scores(ssms, data.decays)
-    settings = dict(dim=dim, n_w=n_w, n_r=n_r, n_copies=n_copies, t_trunc=t_trunc,
-                    t_max=t_max, fd_order=fd_order, ridge=ridge, alignment=alignment,
-                    stride=stride)
-    meta = dict(robot=data.robot, robot_kwargs=data.robot_kwargs, dt=data.dt, n_u=data.n_u,
-                n_w=data.n_w, n_obs=data.n_obs, tip_index=np.asarray(data.tip_index).tolist(),
-                u_low=np.asarray(data.u_low).tolist(), u_high=np.asarray(data.u_high).tolist(),
-                data_seed=data.seed)
-    return StaticFits(settings, ssms, o, np.array(B), np.array(B1), B0, test,
-                      time.perf_counter() - t0, data.hash, meta)
-
-
-def decay_scores(ssms, decaysets, which: str = "test") -> np.ndarray:
-    """Test NMTE [%] of each static SSM on its own decays, integrated in one batch
-    (``inf`` where a prediction diverges; NaN only where a point has no test decays)."""
-    Ys, owner = [], []
-    for i, (s, d) in enumerate(zip(ssms, decaysets)):
-        for traj in (d.test if which == "test" else d.train):
-            Ys.append(s.embed(traj))
-            owner.append(i)
-    out = np.full(len(ssms), np.nan)
-    if not Ys:
-        return out
-    owner = np.array(owner)
-    errs = np.empty(len(Ys))
-    for n in sorted({len(y) for y in Ys}):
-        idx = np.array([j for j, y in enumerate(Ys) if len(y) == n])
-        S = [ssms[o] for o in owner[idx]]
-        loc = LocalSSM(np.stack([s.V_ for s in S]), np.stack([s.W_ for s in S]),
-                       np.stack([s.R_ for s in S]), np.zeros((len(S), S[0].dim, 1)),
-                       np.zeros((len(S), 1)), np.zeros((len(S), S[0].V_.shape[0])),
-                       np.eye(S[0].V_.shape[0]), S[0].exps_w_, S[0].exps_r_, S[0].dt_)
-        Y = np.stack([Ys[j] for j in idx])
-        with np.errstate(all="ignore"):
-            pred = loc.simulate(Y[:, 0], np.zeros((len(S), n - 1, 1))).y
-            e = nmte_each(pred, Y)
-        errs[idx] = np.where(np.isfinite(e), e, np.inf)     # a diverged prediction is inf
-    for i in range(len(ssms)):
-        if np.any(owner == i):
-            out[i] = np.mean(errs[owner == i])
-    return out
-
-
-# -- the models --------------------------------------------------------------------------------------
 class SSMModel:
     """Common machinery of the three variants (see module docstring).
 
@@ -284,7 +61,7 @@ class SSMModel:
             static point's forcing that holds the local static state y_s(q) under its own
             linear dynamics, f_i = B_i u_s,i - A_i V_i^T (y_s(q) - y_s,i) (A_i the linear
             part of R_i); "interpolated" interpolates u_s like the other coefficients
-            (methods.md), which averages unlike static inputs of a redundant robot (the
+            (docs/methods.md, "Interpolation"), which averages unlike static inputs of a redundant robot (the
             trunk's 8 cables hold one tip in many ways) into a biased forcing.
 
     Fitted attributes: ``V0_``, ``W0_``, ``R0_``, ``B0_``, ``y_s0_``, ``u_s0_``, ``C_``,
@@ -310,32 +87,38 @@ class SSMModel:
             raise ValueError("forcing must be 'taylor' or 'interpolated'")
         self.forcing = forcing
 
+    @classmethod
+    def param_names(cls) -> tuple[str, ...]:
+        """The constructor's keyword names (the settings a model file stores)."""
+        return tuple(p for p in inspect.signature(cls.__init__).parameters if p != "self")
+
     def get_params(self) -> dict:
-        return {k: getattr(self, k) for k in (
-            "dim", "n_w", "n_r", "n_copies", "t_trunc", "t_max", "fd_order", "ridge",
-            "alignment", "interpolation", "grid", "grid_dim", "midw_k", "midw_l", "qpr_degree",
-            "anchor", "stride", "forcing")}
+        """The constructor's arguments, read from the signature (sklearn's convention)."""
+        return {k: getattr(self, k) for k in self.param_names()}
+
+    def _set_facts(self, robot, robot_kwargs, dt, n_u, n_obs, tip_index, u_low, u_high) -> None:
+        """The robot's facts and the fixed tables derived from them and the settings."""
+        self.robot_, self.robot_kwargs_, self.dt_ = robot, robot_kwargs, float(dt)
+        self.n_u_, self.n_obs_ = int(n_u), int(n_obs)
+        self.tip_index_ = np.asarray(tip_index, int)
+        self.u_low_, self.u_high_ = np.asarray(u_low, float), np.asarray(u_high, float)
+        self.C_ = current_selector(self.n_obs_, self.n_copies, self.tip_index_)
+        self.exps_w_ = monomial_exponents(self.dim, self.n_w)
+        self.exps_r_ = monomial_exponents(self.dim, self.n_r)
 
     # -- learning ----------------------------------------------------------------------------
     def fit(self, data, fits: StaticFits | None = None) -> "SSMModel":
         """Learn from a ProbeData (or reuse precomputed ``fits`` of the same settings)."""
         t0 = time.perf_counter()
-        static_keys = ("dim", "n_w", "n_r", "n_copies", "t_trunc", "t_max", "fd_order",
-                       "ridge", "alignment", "stride")
-        want = {k: getattr(self, k) for k in static_keys}
+        want = StaticSettings.of(self)
         if fits is None:
-            fits = fit_static(data, **want)
-        elif {k: fits.settings.get(k, 1 if k == "stride" else None) for k in static_keys} != want:
+            fits = fit_static(data, want)
+        elif StaticSettings.of(fits.settings) != want:
             raise ValueError(f"static fits were made with {fits.settings}, not {want}")
         o = fits.ssms[fits.origin]
         m = fits.meta
-        self.robot_, self.robot_kwargs_, self.dt_ = m["robot"], m["robot_kwargs"], float(m["dt"])
-        self.n_u_, self.n_obs_ = int(m["n_u"]), int(m["n_obs"])
-        self.tip_index_ = np.asarray(m["tip_index"], int)
-        self.u_low_, self.u_high_ = np.asarray(m["u_low"], float), np.asarray(m["u_high"], float)
-        self.C_ = current_selector(self.n_obs_, self.n_copies, self.tip_index_)
-        self.exps_w_ = monomial_exponents(self.dim, self.n_w)
-        self.exps_r_ = monomial_exponents(self.dim, self.n_r)
+        self._set_facts(m["robot"], m["robot_kwargs"], m["dt"], m["n_u"], m["n_obs"],
+                        m["tip_index"], m["u_low"], m["u_high"])
         self.V0_, self.W0_, self.R0_, self.B0_ = o.V_, o.W_, o.R_, fits.B0
         self.y_s0_, self.u_s0_ = o.y_s_, o.u_s_
         self.static_nmte_ = fits.test_nmte
@@ -453,7 +236,6 @@ class SSMModel:
         if schedule is None:
             return self.local(y0).simulate(y0, U, substeps)
         T = U.shape[-2]
-        h = self.dt_ / substeps
         if isinstance(schedule, str):
             if schedule != "state":
                 raise ValueError("schedule must be None, 'state' or an array of grid coordinates")
@@ -462,12 +244,10 @@ class SSMModel:
             k = 0
             while k < T:
                 loc = self.local(y)
-                r = loc.reduce(y)
                 n = min(reanchor, T - k)
-                for j in range(n):
-                    for _ in range(substeps):
-                        r = loc.step(r, U[..., k + j, :], h)
-                    ys[..., k + j + 1, :] = loc.lift(r)
+                r = rk4(lambda j, x: loc.rhs(x, U[..., k + j, :]), loc.reduce(y), n, self.dt_,
+                        substeps)
+                ys[..., k + 1:k + n + 1, :] = loc.lift_trajectory(r[..., 1:, :])
                 y = ys[..., k + n, :]
                 k += n
             rs = np.full(ys.shape[:-1] + (self.dim,), np.nan)   # r is re-anchored: not one chart
@@ -481,20 +261,9 @@ class SSMModel:
         Vk, Wk, Rk, Bk = per("V", 2), per("W", 2), per("R", 2), per("B", 2)
         usk, ysk = per("u_s", 1), per("y_s", 1)
         ev_r, ev_w = _evaluator(self.exps_r_), _evaluator(self.exps_w_)
-        r = np.einsum("pd,...p->...d", Vk[0], y0 - ysk[0])
-        rs = np.empty(r.shape[:-1] + (T + 1, self.dim))
-        rs[..., 0, :] = r
-        with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(T):
-                Rt, Bt = Rk[k].T, Bk[k].T
-                bu = (U[..., k, :] - usk[k]) @ Bt
-                for _ in range(substeps):
-                    k1 = ev_r(r) @ Rt + bu
-                    k2 = ev_r(r + 0.5 * h * k1) @ Rt + bu
-                    k3 = ev_r(r + 0.5 * h * k2) @ Rt + bu
-                    k4 = ev_r(r + h * k3) @ Rt + bu
-                    r = r + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-                rs[..., k + 1, :] = r
+        r0 = np.einsum("pd,...p->...d", Vk[0], y0 - ysk[0])
+        bu = np.einsum("...tu,tdu->...td", U - usk[:T], Bk[:T])          # B_k (u_k - u_s,k)
+        rs = rk4(lambda k, x: ev_r(x) @ Rk[k].T + bu[..., k, :], r0, T, self.dt_, substeps)
         ys = ysk + np.einsum("tpm,...tm->...tp", Wk, ev_w(rs))
         return Prediction(np.arange(T + 1) * self.dt_, rs, ys, ys @ self.C_.T)
 
@@ -513,52 +282,24 @@ class SSMModel:
         return h[len(h) - 1 - self.delay_span::self.stride][:self.n_copies].reshape(-1)
 
     def score(self, run, horizon: float = 0.05, fraction: float = 0.5, seed: int = 0) -> float:
-        """Mean open-loop NMTE [%] over start points of a controlled run (seed sec. 4.3)."""
+        """Mean open-loop NMTE [%] over start points of a controlled run (the paper's
+        open-loop validation; docs/methods.md, "Validation")."""
         from .validate import open_loop_validation
         return float(np.mean(open_loop_validation(self, run, horizon, fraction, seed).nmte))
 
     # -- files ------------------------------------------------------------------------------------
     def save(self, path, extra: dict | None = None) -> str:
-        """Write the model atomically to ``path`` (npz); returns the content hash."""
-        meta = {"kind": MODEL_KIND, "format_version": MODEL_VERSION, "variant": self.variant,
-                "settings": to_jsonable(self.get_params()), "robot": self.robot_,
-                "robot_kwargs": to_jsonable(self.robot_kwargs_), "dt": self.dt_,
-                "n_u": self.n_u_, "n_obs": self.n_obs_, "data_hash": self.data_hash_,
-                "extra": to_jsonable(extra or {}), "info": {"fit_s": round(float(self.fit_s_), 3)}}
-        arrays = {"tip_index": self.tip_index_, "u_low": self.u_low_, "u_high": self.u_high_,
-                  "V0": self.V0_, "W0": self.W0_, "R0": self.R0_, "B0": self.B0_,
-                  "y_s0": self.y_s0_, "u_s0": self.u_s0_, "q_nodes": self.q_nodes_,
-                  "Z_nodes": self.Z_nodes_, "static_nmte": self.static_nmte_}
-        return atomic_write_npz(path, meta, arrays)
+        """Write the model atomically to ``path`` (npz); returns the content hash
+        (:func:`.model_io.save_model`)."""
+        from .model_io import save_model
+        return save_model(self, path, extra)
 
     @classmethod
     def load(cls, path) -> "SSMModel":
-        """Read a model file; raises SSMFileError for another kind, variant or a bad file."""
-        meta, a = read_npz(path, MODEL_KIND, (MODEL_VERSION,))
-        variant = meta.get("variant")
-        klass = _CLASSES.get(variant)
-        if klass is None:
-            raise SSMFileError(f"{path}: unknown model variant {variant!r}")
-        if cls is not SSMModel and klass is not cls:
-            raise SSMFileError(f"{path}: holds a {variant!r} model, not {cls.variant!r} "
-                               f"(use controllers.ssm.load_model to load any variant)")
-        try:
-            self = klass(**meta["settings"])
-            self.robot_, self.robot_kwargs_, self.dt_ = meta["robot"], meta["robot_kwargs"], float(meta["dt"])
-            self.n_u_, self.n_obs_ = int(meta["n_u"]), int(meta["n_obs"])
-            self.tip_index_, self.u_low_, self.u_high_ = a["tip_index"], a["u_low"], a["u_high"]
-            self.V0_, self.W0_, self.R0_, self.B0_ = a["V0"], a["W0"], a["R0"], a["B0"]
-            self.y_s0_, self.u_s0_ = a["y_s0"], a["u_s0"]
-            self.q_nodes_, self.Z_nodes_, self.static_nmte_ = a["q_nodes"], a["Z_nodes"], a["static_nmte"]
-            self.data_hash_, self.fit_s_ = meta["data_hash"], meta.get("info", {}).get("fit_s", 0.0)
-            self.file_meta_ = meta
-            self.C_ = current_selector(self.n_obs_, self.n_copies, self.tip_index_)
-            self.exps_w_ = monomial_exponents(self.dim, self.n_w)
-            self.exps_r_ = monomial_exponents(self.dim, self.n_r)
-            self._setup()
-        except (KeyError, TypeError, ValueError) as e:
-            raise SSMFileError(f"{path}: inconsistent {variant} model file ({e})") from None
-        return self
+        """Read a model file (:func:`.model_io.load_model`); raises SSMFileError for another
+        kind or variant, a bad file, or arrays that do not fit the header's dimensions."""
+        from .model_io import load_model
+        return load_model(path, None if cls is SSMModel else cls)
 
     def __repr__(self) -> str:
         fitted = " (fitted)" if hasattr(self, "V0_") else ""
@@ -592,8 +333,7 @@ class ZerothOrderSSM(SSMModel):
         """The origin's model, whatever y (it broadcasts over a batch of delay vectors)."""
         return self.local_at(np.zeros(self.grid_dim))
 
-
-_CLASSES = {"adiabatic": AdiabaticSSM, "first": FirstOrderSSM, "zeroth": ZerothOrderSSM}
+CLASSES = {"adiabatic": AdiabaticSSM, "first": FirstOrderSSM, "zeroth": ZerothOrderSSM}
 
 
 def load_model(path) -> SSMModel:
@@ -604,11 +344,10 @@ def load_model(path) -> SSMModel:
 def make_model(variant: str, **settings) -> SSMModel:
     """An unfitted model of ``variant`` ("adiabatic"/"assm", "first", "zeroth")."""
     v = {"assm": "adiabatic"}.get(variant, variant)
-    if v not in _CLASSES:
-        raise ValueError(f"unknown variant {variant!r}; one of {sorted(_CLASSES)}")
-    return _CLASSES[v](**settings)
+    if v not in CLASSES:
+        raise ValueError(f"unknown variant {variant!r}; one of {sorted(CLASSES)}")
+    return CLASSES[v](**settings)
 
 
-__all__ = ["LocalSSM", "Linearisation", "Prediction", "StaticFits", "fit_static", "SSMModel",
-           "AdiabaticSSM", "FirstOrderSSM", "ZerothOrderSSM", "load_model", "make_model",
-           "VARIANTS", "nmte"]
+__all__ = ["SSMModel", "AdiabaticSSM", "FirstOrderSSM", "ZerothOrderSSM", "load_model",
+           "make_model", "VARIANTS", "CLASSES"]

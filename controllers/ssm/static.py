@@ -1,4 +1,4 @@
-"""One static SSM from the decays about one static point (SSMLearn-style; methods.md).
+"""One static SSM from the decays about one static point (SSMLearn-style; docs/methods.md, "Learning").
 
 The steps, for decays z(t) about a static observable z_s:
 
@@ -11,15 +11,17 @@ The steps, for decays z(t) about a static observable z_s:
    central finite difference of order ``fd_order`` along each decay (ends trimmed);
 6. score: NMTE [%] of the lifted predicted decays against the measured delay vectors.
 
-Control calibration (methods.md, eq. control_calib): B by least squares on a controlled
+Control calibration (docs/methods.md, "Control calibration"; the paper's eq. control_calib): B by least squares on a controlled
 run, V^T dY/dt - R phi_r(V^T Y) = B (U - u_s).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from assm_gym.metrics import nmte
+
 from .features import (_evaluator, delay_embed, finite_difference, monomial_exponents, monomials,
-                       monomials_jacobian, nmte, static_delay_vector)
+                       rk4, static_delay_vector)
 
 
 def _lstsq(Phi: np.ndarray, Y: np.ndarray, ridge: float = 0.0) -> np.ndarray:
@@ -34,27 +36,6 @@ def _lstsq(Phi: np.ndarray, Y: np.ndarray, ridge: float = 0.0) -> np.ndarray:
         Y = np.vstack([Y, np.zeros((m, Y.shape[1]))])
     C, *_ = np.linalg.lstsq(A, Y, rcond=None)
     return (C / scale[:, None]).T
-
-
-def rk4_autonomous(R: np.ndarray, exps: np.ndarray, r0: np.ndarray, n_steps: int, dt: float,
-                   substeps: int = 1) -> np.ndarray:
-    """Integrate dr/dt = R phi(r) by classical RK4 from r0 (..., d); returns (..., n+1, d)."""
-    r = np.asarray(r0, dtype=float)
-    out = np.empty(r.shape[:-1] + (n_steps + 1, r.shape[-1]))
-    out[..., 0, :] = r
-    h = dt / substeps
-    ev, RT = _evaluator(exps), np.ascontiguousarray(R.T)
-    f = lambda x: ev(x) @ RT  # noqa: E731
-    with np.errstate(over="ignore", invalid="ignore"):
-        for k in range(n_steps):
-            for _ in range(substeps):
-                k1 = f(r)
-                k2 = f(r + 0.5 * h * k1)
-                k3 = f(r + 0.5 * h * k2)
-                k4 = f(r + h * k3)
-                r = r + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            out[..., k + 1, :] = r
-    return out
 
 
 class StaticSSM:
@@ -163,7 +144,8 @@ class StaticSSM:
     def predict(self, y0: np.ndarray, n_steps: int) -> np.ndarray:
         """Predicted centred delay vectors (..., n+1, dim y) from centred delay vectors
         y0 (..., dim y)."""
-        r = rk4_autonomous(self.R_, self.exps_r_, np.asarray(y0) @ self.V_, n_steps, self.dt_)
+        ev, RT = _evaluator(self.exps_r_), np.ascontiguousarray(self.R_.T)
+        r = rk4(lambda k, x: ev(x) @ RT, np.asarray(y0) @ self.V_, n_steps, self.dt_)
         return monomials(r, self.exps_w_) @ self.W_.T
 
     def score(self, decays, which: str = "test") -> float:
@@ -217,21 +199,4 @@ def calibrate_B(obs, u, dt, V, R, exps_r, y_s, u_s, n_copies, fd_order=8, stride
     return B.T
 
 
-def fit_static_ssms(data, dim: int, n_w: int, n_r: int, V0_chart: bool = False, **kw):
-    """Fit one :class:`StaticSSM` per static point of a ProbeData.
-
-    With ``V0_chart`` every point uses the chart V_0 of the origin's SSM (the global
-    chart); otherwise each has its own SVD basis. Returns (ssms, origin_ssm).
-    """
-    o = data.origin
-    origin = StaticSSM(dim, n_w, n_r, **kw).fit(data.decays[o])
-    ssms = []
-    for i, d in enumerate(data.decays):
-        if i == o:
-            ssms.append(origin)
-            continue
-        ssms.append(StaticSSM(dim, n_w, n_r, V=origin.V_ if V0_chart else None, **kw).fit(d))
-    return ssms, origin
-
-
-__all__ = ["StaticSSM", "calibrate_B", "fit_static_ssms", "rk4_autonomous"]
+__all__ = ["StaticSSM", "calibrate_B"]

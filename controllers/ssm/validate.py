@@ -1,13 +1,14 @@
 """Open-loop validation of the learned models.
 
-- :func:`open_loop_validation`: the seed's section 4.3 - from a controlled test response
+- :func:`open_loop_validation`: the paper's open-loop validation (docs/methods.md,
+  "Validation"): from a controlled test response
   never used for training, start predictions at a random half of its samples, simulate
   ``horizon`` seconds (0.05 s) under the recorded inputs with the model frozen at the
   start point (the MPC's model), NMTE per start point; mean wall time per prediction.
 - :func:`plot_nmte_maps`: PNG scatter maps of the start points coloured by NMTE
   (x-y and z-x views for a 3-D tip, the single plane for a 2-D one).
-- :func:`adiabatic_test_run` / :func:`pendulum_adiabatic_test`: the seed's double
-  pendulum test (section 3.4): a slow Perlin path of static angles traversed with
+- :func:`adiabatic_test_run` / :func:`pendulum_adiabatic_test`: the paper's double
+  pendulum adiabatic test (docs/methods.md, "Validation"): a slow Perlin path of static angles traversed with
   epsilon = 0.005 (200 s), the static torques that hold it plus a chaotic Lorenz
   deviation delta * x(t) on the top-joint torque, predicted from rest over the whole run
   by each model (aSSM and first order scheduled on the known slow path, the zeroth order
@@ -26,7 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .features import delay_embed, nmte, nmte_each
+from assm_gym.metrics import nmte, nmte_each
+
+from .features import delay_embed
 from .signals import lhs_signal, lorenz_signal
 
 
@@ -71,7 +74,7 @@ def controlled_test_run(robot, duration: float, delta, knot_dt: float, seed: int
 def open_loop_validation(model, run, horizon: float = 0.05, fraction: float = 0.5,
                          seed: int = 0, normalise: str = "response",
                          n_timing: int = 50) -> OpenLoopResult:
-    """The seed's section 4.3 validation of ``model`` on the controlled ``run``."""
+    """The open-loop validation (docs/methods.md, "Validation") of ``model`` on ``run``."""
     span = model.delay_span
     obs, U = np.asarray(run.obs, float), np.asarray(run.u, float)
     Y = delay_embed(obs, model.n_copies, model.stride)    # row j: sample k = j + span
@@ -141,7 +144,7 @@ def plot_nmte_maps(results: dict, path, title: str = "", vmax: float | None = No
     return str(path)
 
 
-# -- the double pendulum's adiabatic test (seed section 3.4) -------------------------------------
+# -- the double pendulum's adiabatic test (docs/methods.md, "Validation") ----------------------------------
 def adiabatic_test_run(robot, delta: float, eps: float = 0.005, seed: int = 0,
                        half_width: float = np.pi / 9, n_cells: int = 4, lorenz_rate: float = 1.0,
                        direction=(1.0, 0.0)):
