@@ -102,11 +102,8 @@ def settling(cls, u, t_end):
     arm = cls()
     arm.state = arm.equilibrium(u)
     rest = np.array([0.0, 0.0, arm.length_scale])
-    d = [np.linalg.norm(arm.tip() - rest)]
-    while arm.time < t_end - 1e-9:
-        arm.step(np.zeros(arm.n_u))
-        d.append(np.linalg.norm(arm.tip() - rest))
-    d = np.array(d)
+    tips = arm.record(np.zeros((int(np.ceil(t_end / arm.dt - 1e-9)), arm.n_u)))[:, :arm.n_w]
+    d = np.linalg.norm(tips - rest, axis=-1)
     t = np.arange(len(d)) * arm.dt
     outside = np.nonzero(d > 0.01 * d[0])[0]
     return t[outside[-1] + 1], t, d
@@ -269,12 +266,11 @@ def feedforward(cls, task: PerlinCap, speeds, n_path: int = 120):
                            max_polar=task.max_polar, speed=v, n_cells=task.n_cells)
         arm.reset()
         n = int(round(t_task.duration / arm.dt))
-        err = np.empty(n)
-        for k in range(n):
-            frac = min(1.0, (k + 1) * arm.dt / t_task.duration)
-            uk = np.array([np.interp(frac, s, us[:, j]) for j in range(arm.n_u)])
-            arm.step(uk)
-            err[k] = np.linalg.norm(arm.tip() - t_task((k + 1) * arm.dt))
+        t_end = arm.dt * np.arange(1, n + 1)              # the end of each step
+        frac = np.minimum(1.0, t_end / t_task.duration)
+        U = np.stack([np.interp(frac, s, us[:, j]) for j in range(arm.n_u)], axis=-1)
+        tips = arm.record(U)[1:, :arm.n_w]
+        err = np.linalg.norm(tips - t_task(t_end), axis=-1)
         out[v] = (float(np.sqrt(np.mean(err ** 2))), float(err.max()),
                   float(np.mean(err <= t_task.tube_radius)), t_task.tube_radius, t_task.duration)
     return out, static_err

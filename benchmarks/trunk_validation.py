@@ -45,17 +45,14 @@ def discrete_spectrum(robot, k=6):
         robot.step(np.zeros(robot.n_u))
         return robot.state[idx]
 
-    base = rest[idx]
-
     def mv(w):
         w = np.real(w)
         scale = eps / max(np.abs(w).max(), 1e-300)
         return (phi(scale * w) - phi(-scale * w)) / (2 * scale)
 
     op = LinearOperator((2 * nf, 2 * nf), matvec=mv, dtype=float)
-    z = eigs(op, k=k, which="LM", ncv=40, return_eigenvectors=False, tol=1e-8)
-    robot.state = rest
-    del base
+    with robot.preserved():
+        z = eigs(op, k=k, which="LM", ncv=40, return_eigenvectors=False, tol=1e-8)
     lam = np.log(z.astype(complex)) / robot.dt
     return lam[np.argsort(-np.abs(z))]
 
@@ -223,11 +220,7 @@ def main() -> None:
     u[0] = 200.0
     robot.state = robot.equilibrium(u)
     T = 3.0
-    ys = []
-    for _ in range(int(T / robot.dt)):
-        robot.step(np.zeros(8))
-        ys.append(robot.tip())
-    ys = np.array(ys)
+    ys = robot.record(np.zeros((int(T / robot.dt), 8)))[1:]
     t = robot.dt * np.arange(1, len(ys) + 1)
     y = ys[:, 1]
     spec = np.abs(np.fft.rfft((y - y.mean()) * np.hanning(len(y)), n=8 * len(y)))

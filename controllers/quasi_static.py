@@ -12,7 +12,8 @@ class QuasiStaticPD(Controller):
     u_s(Gamma) is the static inverse: the input whose equilibrium tip is the target
     Gamma(t). It is tracked by ``newton_iters`` damped Gauss-Newton steps per control
     step on the simulator's ``static_tip(u)``, warm-started from the previous step
-    (the target moves slowly). J = d static_tip / du at u_s, by forward differences;
+    (the target moves slowly). J = d static_tip / du at u_s is the robot's own
+    ``static_jacobian`` (analytic for the trunk, forward differences by default);
     J^+ = J^T (J J^T + lam I)^-1 is its damped pseudo-inverse, which picks the smallest
     input change when the robot has more inputs than workspace coordinates; lam, a
     share ``damping`` of trace(J J^T), keeps the nearly unreachable directions (the
@@ -25,9 +26,9 @@ class QuasiStaticPD(Controller):
     privileged = True
 
     def __init__(self, kp: float = 2.0, kd: float = 0.3, newton_iters: int = 2,
-                 fd_step: float = 1e-6, damping: float = 1e-2) -> None:
+                 damping: float = 1e-2) -> None:
         self.kp, self.kd = float(kp), float(kd)
-        self.newton_iters, self.fd_step, self.damping = int(newton_iters), float(fd_step), float(damping)
+        self.newton_iters, self.damping = int(newton_iters), float(damping)
 
     def reset(self, spec: EpisodeSpec) -> None:
         super().reset(spec)
@@ -36,12 +37,9 @@ class QuasiStaticPD(Controller):
         self._e_prev = None
         self._u_s = np.clip(np.zeros(spec.n_u), spec.u_low, spec.u_high)
 
-    def _pinv_jacobian(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Damped pseudo-inverse of d static_tip / du at ``u`` (whose tip is ``z``)."""
-        r = self.spec.robot
-        h = self.fd_step * np.maximum(1.0, self.spec.u_high - self.spec.u_low)
-        J = np.stack([(r.static_tip(u + h[k] * e) - z) / h[k]
-                      for k, e in enumerate(np.eye(len(u)))], axis=-1)
+    def _pinv_jacobian(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Damped pseudo-inverse of d static_tip / du at ``u`` (whose equilibrium is ``state``)."""
+        J = self.spec.robot.static_jacobian(u, state)
         JJt = J @ J.T
         lam = self.damping * max(np.trace(JJt), 1e-300)
         return J.T @ np.linalg.inv(JJt + lam * np.eye(len(JJt)))
@@ -51,8 +49,8 @@ class QuasiStaticPD(Controller):
         r, lo, hi = self.spec.robot, self.spec.u_low, self.spec.u_high
         u_s = self._u_s
         for _ in range(self.newton_iters):
-            z_s = r.static_tip(u_s)
-            G = self._pinv_jacobian(u_s, z_s)
+            state, z_s = r.static_point(u_s)
+            G = self._pinv_jacobian(u_s, state)
             u_s = np.clip(u_s + G @ (target - z_s), lo, hi)
         self._u_s = u_s
         e = target - tip

@@ -27,3 +27,43 @@ def test_state_is_a_copy_both_ways(name):
         tips.append(r.tip())
     np.testing.assert_array_equal(tips[0], tips[1])
     assert r.tip().shape == (r.n_w,) and r.u_low.shape == r.u_high.shape == (r.n_u,)
+
+
+@pytest.mark.parametrize("name", ["double_pendulum", "trunk"])
+def test_preserved_restores_the_robot_and_record_replays_steps(name):
+    r = make_robot(name)
+    u = r.u_low + 0.3 * (r.u_high - r.u_low)
+    r.step(u)
+    before, t = r.state, r.time
+    with pytest.raises(RuntimeError):
+        with r.preserved():
+            r.step(u)
+            r.state = r.equilibrium(0.5 * u)
+            raise RuntimeError("inside the block")
+    np.testing.assert_array_equal(r.state, before)
+    assert r.time == t
+    U = np.stack([u, r.u_low, u])
+    with r.preserved():
+        obs = r.record(U)
+    manual = [r.observable()]
+    for uk in U:
+        r.step(uk)
+        manual.append(r.observable())
+    np.testing.assert_array_equal(obs, np.array(manual))
+    assert obs.shape == (4, r.observable().size) and r.time == pytest.approx(t + 3 * r.dt)
+
+
+def test_quasi_static_pd_uses_the_robots_static_jacobian(monkeypatch):
+    """The trunk's analytic static Jacobian is what the reference controller inverts."""
+    from assm_gym.robots.trunk import Trunk
+    from controllers import QuasiStaticPD, run_episode
+    calls = []
+    analytic = Trunk.static_jacobian
+
+    def spy(self, u, state=None):
+        calls.append(state is not None)
+        return analytic(self, u, state)
+    monkeypatch.setattr(Trunk, "static_jacobian", spy)
+    res = run_episode(QuasiStaticPD(newton_iters=1), "assm_gym/Trunk-Figure8-v0", seed=0,
+                      env_kwargs={"task_kwargs": {"period": 0.05}})
+    assert len(calls) == len(res.inputs) and all(calls)     # one per step, at a solved state

@@ -7,6 +7,7 @@ targets or rewards.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from contextlib import contextmanager
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -102,31 +103,61 @@ class Robot(ABC):
         """
         return self.tip()
 
+    # -- keeping and replaying the robot -------------------------------------------
+    def snapshot(self):
+        """What :meth:`restore` needs to bring the robot back: its state and time. A robot
+        that keeps more between steps (a simulator clock, caches) extends both."""
+        return self.state, self.time
+
+    def restore(self, snap) -> None:
+        """Bring the robot back to a :meth:`snapshot`."""
+        self.state, self.time = snap
+
+    @contextmanager
+    def preserved(self):
+        """``with robot.preserved(): ...``: whatever the block does to the robot (steps,
+        state assignments, static solves), its snapshot is restored on leaving, also
+        on an exception."""
+        snap = self.snapshot()
+        try:
+            yield self
+        finally:
+            self.restore(snap)
+
+    def record(self, U) -> np.ndarray:
+        """Apply the inputs ``U`` (T, n_u) in turn, each held for one ``dt``, from the
+        current state; returns the :meth:`observable` at the start and after every step,
+        (T + 1, n_obs) (its first ``n_w`` entries are the tip). Inputs are clipped as by
+        :meth:`step`; :class:`SimulationDiverged` propagates."""
+        U = np.asarray(U, dtype=float).reshape(-1, self.n_u)
+        y0 = self.observable()
+        out = np.empty((len(U) + 1, y0.size))
+        out[0] = y0
+        for k, u in enumerate(U):
+            self.step(u)
+            out[k + 1] = self.observable()
+        return out
+
+    def static_point(self, u) -> tuple[np.ndarray, np.ndarray]:
+        """The equilibrium state under constant input ``u`` and its tip (state untouched)."""
+        with self.preserved():
+            self.state = state = self.equilibrium(u)
+            return state, self.tip()
+
     def static_tip(self, u) -> np.ndarray:
         """The tip of the equilibrium under constant input ``u`` (state untouched)."""
-        saved, t = self.state, self.time
-        try:
-            self.state = self.equilibrium(u)
-            return self.tip()
-        finally:
-            self.state, self.time = saved, t
+        return self.static_point(u)[1]
 
     def _static_state(self, u) -> np.ndarray:
         """:meth:`equilibrium` with the robot's own state and time kept."""
-        saved, t = self.state, self.time
-        try:
+        with self.preserved():
             return self.equilibrium(u)
-        finally:
-            self.state, self.time = saved, t
 
     def _tip_of(self, state) -> np.ndarray:
         """The tip in ``state`` (the robot's own state untouched)."""
-        saved, t = self.state, self.time
-        try:
+        with self.preserved():
             self.state = state
             return self.tip()
-        finally:
-            self.state, self.time = saved, t
 
     def static_jacobian(self, u, state=None) -> np.ndarray:
         """d static tip / du (n_w, n_u) at input ``u`` whose equilibrium is ``state``

@@ -1,4 +1,4 @@
-"""Probing a robot for SSM learning, as an experimenter would (methods.md, "Data").
+"""Probing a robot for SSM learning, as an experimenter would (docs/methods.md, "Probing").
 
 For N_u static inputs u_s (the zero input always included):
 
@@ -143,36 +143,22 @@ def _episode(spec, job: dict) -> dict:
         push = robot.check_input(u_s + rng.uniform(-1, 1, robot.n_u) * job["push"] * half)[0]
         for _ in range(int(round(job["t_push"] / dt))):
             robot.step(push)
-        n = int(round(job["t_decay"] / dt))
-        obs = np.empty((n + 1, obs_s.size))
-        obs[0] = robot.observable()
-        for k in range(n):
-            robot.step(u_s)
-            obs[k + 1] = robot.observable()
+        obs = robot.record(np.tile(u_s, (int(round(job["t_decay"] / dt)), 1)))
         return {"obs": obs, "obs_s": obs_s, "z_s": z_s}
     n = int(round(job["t"] / dt))
     ud = lhs_signal(n, dt, job["delta"], job["knot_dt"], rng, robot.n_u)
     U = np.stack([robot.check_input(u)[0] for u in u_s + ud])  # what the robot applies
-    obs = np.empty((n + 1, obs_s.size))
-    obs[0] = robot.observable()
-    for k in range(n):
-        robot.step(U[k])
-        obs[k + 1] = robot.observable()
-    return {"obs": obs, "u": U, "obs_s": obs_s, "z_s": z_s}
+    return {"obs": robot.record(U), "u": U, "obs_s": obs_s, "z_s": z_s}
 
 
 def _tip_index(robot) -> np.ndarray:
     """Which observable entries are the tip (found at a perturbed state, then restored)."""
-    saved, t = robot.state, robot.time
-    try:
+    with robot.preserved():
         rng = np.random.default_rng(12345)
         u = robot.u_low + (robot.u_high - robot.u_low) * rng.uniform(0.3, 0.7, robot.n_u)
         robot.reset()
-        for _ in range(3):
-            robot.step(u)
+        robot.record(np.tile(u, (3, 1)))
         obs, tip = robot.observable(), robot.tip()
-    finally:
-        robot.state, robot.time = saved, t
     idx = []
     for v in tip:
         hit = np.flatnonzero(np.isclose(obs, v, rtol=0, atol=1e-12 * max(1.0, abs(v))))

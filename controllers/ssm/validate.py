@@ -62,13 +62,9 @@ def controlled_test_run(robot, duration: float, delta, knot_dt: float, seed: int
                   uc + lhs_signal(n, robot.dt, delta, knot_dt, rng, robot.n_u)])
     robot.reset()
     robot.state = robot.equilibrium(uc)
-    obs0, z0 = robot.observable().copy(), robot.tip().copy()
-    obs = np.empty((n + 1, obs0.size))
-    obs[0] = obs0
-    for k in range(n):
-        robot.step(U[k])
-        obs[k + 1] = robot.observable()
-    return ControlledRun(uc, obs0, z0, obs, U, robot.dt, float(np.max(np.atleast_1d(delta))))
+    z0 = robot.tip().copy()
+    obs = robot.record(U)
+    return ControlledRun(uc, obs[0].copy(), z0, obs, U, robot.dt, float(np.max(np.atleast_1d(delta))))
 
 
 def open_loop_validation(model, run, horizon: float = 0.05, fraction: float = 0.5,
@@ -164,12 +160,7 @@ def adiabatic_test_run(robot, delta: float, eps: float = 0.005, seed: int = 0,
                                                       lorenz_rate)[:, None] * np.asarray(direction)
     U = np.stack([robot.check_input(u)[0] for u in u_s + ud])
     robot.reset()
-    obs = np.empty((n + 1, robot.observable().size))
-    obs[0] = robot.observable()
-    for k in range(n):
-        robot.step(U[k])
-        obs[k + 1] = robot.observable()
-    return q, U, obs
+    return q, U, robot.record(U)
 
 
 def pendulum_adiabatic_test(models: dict, robot, deltas=(0.0, 1.2, 3.2), eps: float = 0.005,
