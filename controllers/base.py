@@ -18,7 +18,10 @@ class EpisodeSpec:
         task: the whole target (Gamma(t), duration, obstacles, tube), plain data.
         robot_name: e.g. ``"trunk"``.
         dt: control period [s].
-        n_u, u_low, u_high, input_units: the inputs and their bounds.
+        n_u, input_units: the number of inputs and their units.
+        u_low, u_high: the robot's exact input set, the box [u_low, u_high] (n_u,): an
+            input inside it is applied as given, one outside is clipped to it (and the
+            harness logs the clipped one).
         n_w, units: the workspace (tip) dimension and units.
         preview: observation layout: offsets (control steps) of the previewed targets.
         tube_radius: the (noise-widened) operational tolerance tube, workspace units.

@@ -27,12 +27,15 @@ class EpisodeResult:
     """The record of one episode (like ``scipy.integrate.solve_ivp``'s result).
 
     Attributes:
-        controller, env_id, seed: what ran.
+        controller, env_id, seed: what ran (``env_id``: the id or class of the env,
+            whose task may have been replaced; ``task_name`` says which task ran).
+        task_name: the name of the episode's task (``task.name``).
         task: the episode's task.
         t: sample times (n + 1,) [s], from 0.
         tips: true tips (n + 1, w); observed: what the controller saw (n + 1, w).
         targets: Gamma(t) (n + 1, w).
-        inputs: the commanded inputs (n, n_u), physical units.
+        inputs: the inputs the robot applied (n, n_u), physical units: the commanded
+            ones after the robot's clip to its input box (``info["applied_input"]``).
         solve_s: wall time of each ``act()`` (n,) [s].
         n_clipped: input components the env clipped over the episode.
         diverged: whether the simulation blew up (the episode then ended early).
@@ -41,6 +44,7 @@ class EpisodeResult:
 
     controller: str
     env_id: str
+    task_name: str
     seed: int | None
     task: Task
     t: np.ndarray
@@ -84,7 +88,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
             u = controller.act(obs, info)
             solve.append(time.perf_counter() - start)
             obs, _, terminated, truncated, info = env.step(u)
-            inputs.append(np.clip(np.asarray(u, float), spec.u_low, spec.u_high))
+            inputs.append(info["applied_input"])
             n_clipped = info["clipped_total"]
             if info["diverged"]:
                 diverged = True
@@ -97,7 +101,8 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
                 break
         unwrapped = env.unwrapped
         result = EpisodeResult(
-            controller=controller.name, env_id=env_id, seed=seed, task=unwrapped.task,
+            controller=controller.name, env_id=env_id, task_name=unwrapped.task.name, seed=seed,
+            task=unwrapped.task,
             t=np.asarray(times), tips=np.asarray(tips), observed=np.asarray(observed),
             targets=np.asarray(targets), inputs=np.asarray(inputs), solve_s=np.asarray(solve),
             n_clipped=n_clipped, diverged=diverged, privileged=controller.privileged)

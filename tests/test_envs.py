@@ -172,3 +172,41 @@ def test_info_observable_is_the_measurement_with_the_noisy_tip():
     assert y.shape == (4,)                                  # full phase space, as the paper
     np.testing.assert_allclose(y[:2], obs[:2], atol=1e-6)    # the noisy observed angles
     np.testing.assert_allclose(y[2:], env.unwrapped.robot.state[2:])
+
+
+def test_applied_input_is_the_robots_clip_and_what_the_harness_logs():
+    from controllers import Controller, run_episode
+    from assm_gym.tasks import PerlinBox
+
+    class Overdrive(Controller):
+        name = "overdrive"
+
+        def act(self, obs, info):
+            return 3.0 * self.spec.u_high * np.array([1.0, -1.0])     # far outside the box
+
+    env = gym.make("assm_gym/DoublePendulum-Track-v0")
+    _, info = env.reset(seed=0)
+    assert info["applied_input"] is None
+    r = env.unwrapped.robot
+    _, _, _, _, info = env.step(np.array([1e3, 0.1]))
+    np.testing.assert_array_equal(info["applied_input"], [r.u_high[0], 0.1])
+    assert info["n_clipped"] == 1
+    res = run_episode(Overdrive(), env, options={"task": PerlinBox(period=0.2)})
+    np.testing.assert_array_equal(res.inputs, np.tile([r.u_high[0], r.u_low[1]], (20, 1)))
+    assert res.n_clipped == 40
+
+
+def test_record_video_writes_the_episode(tmp_path):
+    from assm_gym.tasks import PerlinBox
+    env = gym.make("assm_gym/DoublePendulum-Track-v0", render_mode="rgb_array",
+                   task=PerlinBox(period=0.3))
+    env = gym.wrappers.RecordVideo(env, str(tmp_path), episode_trigger=lambda k: True,
+                                   disable_logger=True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        *_, term, trunc, _ = env.step(np.zeros(2))
+        done = term or trunc
+    env.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000

@@ -96,3 +96,64 @@ def test_perlin_noise():
     assert np.abs(np.diff(v, 2)).max() < 1e-5                        # smooth
     np.testing.assert_array_equal(v, Perlin1D(5, seed=1)(s))
     assert not np.allclose(v, Perlin1D(5, seed=2)(s))
+
+
+def _readme_custom_task() -> str:
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = text.split("<!-- custom-task")[1].split("<!-- /custom-task -->")[0]
+    return block.split("```python\n")[1].split("```")[0]
+
+
+def test_readme_custom_task_runs_and_names_itself():
+    """The README's ten-line custom task, run as written, then scored by the harness."""
+    import gymnasium as gym
+
+    from controllers import ZeroInput, run_episode
+    code = _readme_custom_task()
+    assert len([l for l in code.splitlines() if l.strip()]) <= 15
+    ns: dict = {}
+    exec(compile(code, "README.md", "exec"), ns)
+    env, Circle = ns["env"], ns["Circle"]
+    assert env.unwrapped.task == Circle() and env.unwrapped.n_steps == 400
+    np.testing.assert_allclose(env.unwrapped.task(2.0), [0.0, 40.0, 0.0], atol=1e-9)
+    res = run_episode(ZeroInput(), env, seed=0)
+    assert res.task_name == "circle" and res.env_id == "assm_gym/Trunk-Figure8-v0"
+    assert res.metrics["ise"] > 0 and len(res.inputs) == 400
+    with pytest.raises(ValueError, match="written for trunk, not short_arm"):
+        gym.make("assm_gym/ShortArm-Trifolium-v0", task=Circle())
+
+
+def test_tasks_for_other_robots_or_units_are_refused():
+    import gymnasium as gym
+
+    import assm_gym  # noqa: F401
+    from dataclasses import dataclass
+
+    from assm_gym.tasks import Task, constant_speed_polyline, set_fields
+
+    @dataclass(frozen=True)
+    class Line(Task):                  # any robot, in mm, a polyline at constant speed
+        name, units = "line", "mm"
+        speed: float = 10.0
+
+        def __post_init__(self):
+            set_fields(self, duration=30.0 / self.speed)
+
+        def _gamma(self, t):
+            pts = np.array([[0.0, 0, 0], [20, 0, 0], [20, 10, 0]])
+            return constant_speed_polyline(pts, t, self.duration)
+
+    line = Line()
+    assert line.duration == 3.0 and line.length == pytest.approx(30.0, abs=1e-3)  # corner cut
+    np.testing.assert_allclose(line(2.5), [20.0, 5.0, 0.0])
+    env = gym.make("assm_gym/Trunk-Figure8-v0", task=line)          # mm, 3-D: accepted
+    assert env.unwrapped.task is line
+    with pytest.raises(ValueError, match="mm.*short_arm's workspace is in m"):
+        gym.make("assm_gym/ShortArm-Trifolium-v0", task=line)
+    env = gym.make("assm_gym/DoublePendulum-Track-v0")
+    with pytest.raises(ValueError, match="written for trunk"):
+        env.reset(options={"task": make_task("figure8")})
+    for name in TASKS:                    # every shipped task fits the robot of its env
+        task = make_task(name)
+        assert task.units in ("mm", "m", "rad") and task.robot

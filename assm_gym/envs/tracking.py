@@ -17,8 +17,10 @@ class TrackingEnv(gym.Env):
     """A robot (physics) whose tip must follow a task's target Gamma(t).
 
     Action: the robot's inputs in physical units (mN for the trunk, N m for the arms
-    and the pendulum), clipped to the robot's bounds; clips are counted in ``info``.
-    A wrong shape or a non-finite action raises ``ValueError``.
+    and the pendulum). The robot clips it to its input box ``[u_low, u_high]`` (the
+    action space); what it applied is ``info["applied_input"]`` and the clipped
+    components are counted in ``info["n_clipped"]``. A wrong shape or a non-finite
+    action raises ``ValueError``.
 
     Observation (float32, length w (2 + len(preview))): the observed tip (w workspace
     values, with feedback noise if asked), the current target Gamma(t) (w), then the
@@ -35,7 +37,9 @@ class TrackingEnv(gym.Env):
     Args:
         robot: a robot name of ``assm_gym.robots.ROBOTS`` or a Robot instance.
         task: a task name of ``assm_gym.tasks.TASKS`` or a Task instance; a task with
-            ``randomized=True`` is redrawn from the env's seed at every reset.
+            ``randomized=True`` is redrawn from the env's seed at every reset. A task
+            written for another robot, in other units or of another dimension is refused
+            with ``ValueError`` (:meth:`~assm_gym.tasks.Task.check_robot`).
         robot_kwargs, task_kwargs: keyword arguments of the robot and task factories.
         feedback_noise: bound of the bounded Gaussian noise added to the observed tip
             (workspace units; the paper's arm case is 0.01 m). Per-component standard
@@ -61,6 +65,7 @@ class TrackingEnv(gym.Env):
             raise ValueError(f"feedback_noise must be a finite bound >= 0, got {feedback_noise}")
         self.robot = robot if isinstance(robot, Robot) else make_robot(robot, **(robot_kwargs or {}))
         self.task_template = task if isinstance(task, Task) else make_task(task, **(task_kwargs or {}))
+        self.task_template.check_robot(self.robot)
         self.task = self.task_template
         self.feedback_noise = float(feedback_noise)
         self.preview = tuple(int(k) for k in preview)
@@ -107,6 +112,7 @@ class TrackingEnv(gym.Env):
             raise TypeError(f"options['task'] must be a Task or a task name, got {type(task).__name__}")
         if task.randomized and "task" not in options:
             task = task.with_seed(int(self.np_random.integers(2 ** 31)))
+        task.check_robot(self.robot)
         self.task = task
         self._track = cKDTree(task.samples()[1])
         self._tube_radius = task.tube_radius + self.feedback_noise
@@ -115,7 +121,7 @@ class TrackingEnv(gym.Env):
         self._clipped_total = 0
         self._tips = [self.robot.tip()]
         self._obs = self._observe(self._tips[0])
-        return self._obs.copy(), self._info(self._tips[0], 0, diverged=False)
+        return self._obs.copy(), self._info(self._tips[0], None, 0, diverged=False)
 
     def step(self, action):
         a = np.asarray(action, dtype=float)
@@ -123,17 +129,18 @@ class TrackingEnv(gym.Env):
             raise ValueError(f"action must be {self.robot.n_u} finite values in "
                              f"{self.robot.input_units} (bounds {self.robot.u_low} .. "
                              f"{self.robot.u_high}), got {action!r}")
+        applied = self.robot.check_input(a)[0]         # the robot's own clip, as step applies it
         try:
             n_clipped = self.robot.step(a)
         except SimulationDiverged:
-            info = self._info(self._tips[-1], 0, diverged=True)
+            info = self._info(self._tips[-1], applied, 0, diverged=True)
             return self._obs.copy(), -1e3, True, False, info
         self._clipped_total += n_clipped
         self._k += 1
         tip = self.robot.tip()
         self._tips.append(tip)
         self._obs = self._observe(tip)
-        info = self._info(tip, n_clipped, diverged=False)
+        info = self._info(tip, applied, n_clipped, diverged=False)
         err = np.linalg.norm(tip - info["target"])
         reward = -(err / self.tube_radius) ** 2 - (10.0 if info["violation"] else 0.0)
         return self._obs.copy(), float(reward), False, self._k >= self.n_steps, info
@@ -179,7 +186,7 @@ class TrackingEnv(gym.Env):
         y[: self.robot.n_w] = self._obs[: self.robot.n_w]
         return y
 
-    def _info(self, tip: np.ndarray, n_clipped: int, diverged: bool) -> dict:
+    def _info(self, tip: np.ndarray, applied, n_clipped: int, diverged: bool) -> dict:
         target = self.task(self.time)
         track_distance = float(self._track.query(tip)[0])
         dist = min((float(s.signed_distance(tip)) for s in self.task.obstacles), default=math.inf)
@@ -193,6 +200,7 @@ class TrackingEnv(gym.Env):
             "in_tube": track_distance <= self.tube_radius,
             "obstacle_distance": dist,               # signed, negative inside
             "violation": dist < 0.0,
+            "applied_input": applied,                # what the robot applied (None at reset)
             "n_clipped": n_clipped,                  # input components clipped this step
             "clipped_total": self._clipped_total,
             "diverged": diverged,

@@ -1,12 +1,14 @@
 """Target trajectories: the paper's tracks and the random-target variants.
 
 ``TASKS`` is the one table of named tasks: name -> factory ``(seed=0, **kw) -> Task``.
+A new task subclasses :class:`Task` (helpers :func:`set_fields`,
+:func:`constant_speed_polyline`; docs/tasks.md, "Writing a task").
 """
 from __future__ import annotations
 
 from functools import partial
 
-from .base import Sphere, Task
+from .base import Sphere, Task, constant_speed_polyline, set_fields
 from .perlin import Perlin1D, UnitSignals
 from .tracks import (Figure8, Pacman, PerlinBox, PerlinCap, SphericalRandom, Spiral,
                      Trifolium, pacman_obstacles)
@@ -39,6 +41,6 @@ def make_task(name: str, seed: int = 0, **kw) -> Task:
     return factory(seed, **kw)
 
 
-__all__ = ["TASKS", "make_task", "Task", "Sphere", "Perlin1D", "UnitSignals", "Figure8",
+__all__ = ["TASKS", "make_task", "Task", "Sphere", "set_fields", "constant_speed_polyline", "Perlin1D", "UnitSignals", "Figure8",
            "SphericalRandom", "Pacman", "pacman_obstacles", "Trifolium", "Spiral",
            "PerlinBox", "PerlinCap"]

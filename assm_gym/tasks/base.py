@@ -1,4 +1,10 @@
-"""The Task contract: a target trajectory Gamma(t), its duration, tube and obstacles."""
+"""The Task contract: a target trajectory Gamma(t), its duration, tube and obstacles.
+
+A new task is a frozen dataclass subclass of :class:`Task` that sets ``name``, ``robot``
+and ``units``, a ``duration`` (a field, or set in ``__post_init__`` with
+:func:`set_fields`) and implements ``_gamma(t)``; :func:`constant_speed_polyline` runs a
+polyline at constant speed. docs/tasks.md, "Writing a task", walks through one.
+"""
 from __future__ import annotations
 
 import dataclasses
@@ -6,6 +12,22 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+
+
+def set_fields(task, **values) -> None:
+    """Set fields of a frozen task, for its ``__post_init__`` (a duration derived from the
+    other fields, precomputed tables): ``set_fields(self, duration=length / speed)``."""
+    for k, v in values.items():
+        object.__setattr__(task, k, v)
+
+
+def constant_speed_polyline(points: np.ndarray, t: np.ndarray, duration: float) -> np.ndarray:
+    """The points at times ``t`` [s] along the polyline ``points`` (n, w) traversed at
+    constant speed from its first to its last point over ``duration`` [s]; (..., w)."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=-1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    q = np.asarray(t) / duration * s[-1]
+    return np.stack([np.interp(q, s, points[:, k]) for k in range(points.shape[1])], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -24,7 +46,15 @@ class Sphere:
 class Task:
     """A seeded target trajectory in a robot's workspace (plain, picklable data).
 
-    Subclasses implement :meth:`_gamma` on times already clipped to [0, duration].
+    Subclasses implement :meth:`_gamma` on times already clipped to [0, duration] and set
+    the class attributes ``name``, ``robot`` and ``units``.
+
+    Class attributes:
+        name: the task's name (the harness records it in ``EpisodeResult.task_name``).
+        robot: the robot name (or a tuple of names) the task is written for; empty: any
+            robot whose workspace has the task's units and dimension.
+        units: the workspace units of Gamma (``"mm"``, ``"m"``, ``"rad"``); a robot with
+            other units is refused (:meth:`check_robot`).
 
     Attributes:
         duration: episode length [s].
@@ -40,7 +70,7 @@ class Task:
     randomized: bool = field(default=False, kw_only=True)
 
     name = "task"
-    robot = "robot"       # name of the robot this task is written for
+    robot = ()            # robot name(s) this task is written for; () any
     units = ""            # workspace units of Gamma
     duration: float = field(init=False, default=0.0)
 
@@ -62,6 +92,22 @@ class Task:
     @property
     def tube_radius(self) -> float:
         return 0.02 * self.length
+
+    def check_robot(self, robot) -> None:
+        """Refuse a robot this task is not written for, with ``ValueError``: a robot not
+        named by ``robot``, workspace units other than ``units``, or a tip dimension other
+        than Gamma's. ``robot`` needs ``name``, ``units`` and ``n_w``."""
+        names = (self.robot,) if isinstance(self.robot, str) else tuple(self.robot)
+        who = f"task {self.name!r} ({type(self).__name__})"
+        if names and robot.name not in names:
+            raise ValueError(f"{who} is written for {' or '.join(names)}, not {robot.name}")
+        if self.units != robot.units:
+            raise ValueError(f"{who} gives targets in {self.units or 'no declared units'!s}; "
+                             f"{robot.name}'s workspace is in {robot.units}")
+        w = np.shape(self(0.0))
+        if w != (robot.n_w,):
+            raise ValueError(f"{who} gives targets of shape {w}; {robot.name}'s tip has "
+                             f"{robot.n_w} coordinates")
 
     def with_seed(self, seed: int) -> "Task":
         """The same task with another seed (a new random track for random tasks)."""

@@ -1,4 +1,4 @@
-"""The paper's tracks (section 5 of the seed) and the random-target variants.
+"""The paper's tracks (its section "Experiments"; docs/tasks.md) and the random-target variants.
 
 Every class is a frozen dataclass: plain data, picklable, printable. Numbers are the
 paper's; where it is silent the choice is stated in the class docstring.
@@ -11,13 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from .base import Sphere, Task
+from .base import Sphere, Task, constant_speed_polyline, set_fields
 from .perlin import UnitSignals
-
-
-def _set(obj, **values) -> None:
-    for k, v in values.items():
-        object.__setattr__(obj, k, v)
 
 
 # ----------------------------------------------------------------------------- trunk
@@ -33,7 +28,7 @@ class Figure8(Task):
     period: float = 10.0      # [s]
 
     def __post_init__(self):
-        _set(self, duration=self.period)
+        set_fields(self, duration=self.period)
 
     def _gamma(self, t):
         th = 2 * np.pi * t / self.period
@@ -60,8 +55,8 @@ class SphericalRandom(Task):
     _path: UnitSignals = field(init=False, repr=False, compare=False, default=None)
 
     def __post_init__(self):
-        _set(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
-        _set(self, duration=self._measure_length() / self.speed)
+        set_fields(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
+        set_fields(self, duration=self._measure_length() / self.speed)
 
     @property
     def R(self) -> float:
@@ -73,14 +68,6 @@ class SphericalRandom(Task):
         r2 = np.sum(ab ** 2, axis=-1)
         z = self.R - np.sqrt(self.R ** 2 - r2)
         return np.concatenate([ab, z[..., None]], axis=-1)
-
-
-def _constant_speed_polyline(points: np.ndarray, t: np.ndarray, duration: float) -> np.ndarray:
-    """Points along a polyline traversed at constant speed over ``duration``."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=-1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    q = t / duration * s[-1]
-    return np.stack([np.interp(q, s, points[:, k]) for k in range(points.shape[1])], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -111,7 +98,7 @@ class Pacman(Task):
                         np.full_like(phi, self.height)], axis=-1)
         pts = np.vstack([np.zeros(3), arc, np.zeros(3)])
         length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=-1)))
-        _set(self, _points=pts, duration=length / self.speed)
+        set_fields(self, _points=pts, duration=length / self.speed)
         rng = np.random.default_rng(self.seed)
         obstacles = []
         for _ in range(self.n_obstacles):
@@ -120,14 +107,14 @@ class Pacman(Task):
             offset = rng.normal(size=3)
             offset *= rng.uniform(0.0, 0.8) * rho / np.linalg.norm(offset)
             obstacles.append(Sphere(tuple(float(c) for c in on_track + offset), float(rho)))
-        _set(self, _obstacles=tuple(obstacles))
+        set_fields(self, _obstacles=tuple(obstacles))
 
     @property
     def obstacles(self):
         return self._obstacles
 
     def _gamma(self, t):
-        return _constant_speed_polyline(self._points, t, self.duration)
+        return constant_speed_polyline(self._points, t, self.duration)
 
 
 def pacman_obstacles(seed: int = 0, **kw) -> Pacman:
@@ -149,7 +136,7 @@ class Trifolium(Task):
     period: float = 10.0
 
     def __post_init__(self):
-        _set(self, duration=self.period)
+        set_fields(self, duration=self.period)
 
     @property
     def tube_radius(self) -> float:
@@ -191,7 +178,7 @@ class Spiral(Task):
             return float(np.sum(np.linalg.norm(np.diff(curve(turns), axis=0), axis=-1)))
 
         turns = brentq(lambda n: length(n) - self.target_length, 0.1, 10.0, xtol=1e-10)
-        _set(self, _table=(turns, curve(turns)), duration=self.target_length / self.speed)
+        set_fields(self, _table=(turns, curve(turns)), duration=self.target_length / self.speed)
 
     @property
     def turns(self) -> float:
@@ -202,7 +189,7 @@ class Spiral(Task):
         return 0.175
 
     def _gamma(self, t):
-        return _constant_speed_polyline(self._table[1], t, self.duration)
+        return constant_speed_polyline(self._table[1], t, self.duration)
 
 
 # ------------------------------------------------------------------- random targets
@@ -221,8 +208,8 @@ class PerlinBox(Task):
     n_cells: int = 4
 
     def __post_init__(self):
-        _set(self, duration=self.period)
-        _set(self, _path=UnitSignals(self.dims, self.n_cells, self.seed))
+        set_fields(self, duration=self.period)
+        set_fields(self, _path=UnitSignals(self.dims, self.n_cells, self.seed))
 
     def _gamma(self, t):
         return self.half_width * self._path(t / self.duration)
@@ -237,15 +224,15 @@ class PerlinCap(Task):
     at (0, 0, sphere_radius). Duration set so that the mean speed is ``speed``.
     """
 
-    name, robot, units = "perlin_cap", "arm", "m"
+    name, robot, units = "perlin_cap", ("short_arm", "long_arm"), "m"
     sphere_radius: float = 1.0
     max_polar: float = 0.6     # [rad]
     speed: float = 0.5         # [m/s]
     n_cells: int = 6
 
     def __post_init__(self):
-        _set(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
-        _set(self, duration=self._measure_length() / self.speed)
+        set_fields(self, _path=UnitSignals(2, self.n_cells, self.seed, joint=True), duration=1.0)
+        set_fields(self, duration=self._measure_length() / self.speed)
 
     def _gamma(self, t):
         ab = self._path(t / self.duration)
