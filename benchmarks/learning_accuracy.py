@@ -4,11 +4,11 @@ Double pendulum (always): from the shipped models in controllers/ssm/pretrained/
 
 - static SSMs (d = 2, n_w = n_r = 3): NMTE on *fresh* test decays about the same static
   points (a new probing seed, never seen in training), mean over the 37 points;
-- the seed's adiabatic test (section 3.4): slow Perlin path of static angles at
-  epsilon = 0.005 plus a Lorenz deviation delta = 0, 1.2, 3.2 on the top torque, predicted
+- the paper's adiabatic test of the double pendulum (docs/methods.md, "Validation"): a
+  slow Perlin path of static angles at epsilon = 0.005 plus a Lorenz deviation delta = 0, 1.2, 3.2 on the top torque, predicted
   from rest over 200 s by the aSSM, first- and zeroth-order models (MIDW and QPR);
-- the seed's section 4.3 open-loop validation on a fresh random controlled response
-  (NMTE per start point over 0.05 s, mean wall time per prediction) with PNG maps;
+- the paper's open-loop validation (docs/methods.md, "Validation") on a fresh random
+  controlled response (NMTE per start point over 0.05 s, mean wall time per prediction) with PNG maps;
 - the fit time of all variants from the data file, when ``data/double_pendulum_s0.npz``
   exists (``python -m controllers.ssm.pretrained double_pendulum`` writes it).
 
@@ -89,7 +89,7 @@ def pendulum(out: Path, quick: bool, jobs: int) -> dict:
           + "   true slow pair: " + ", ".join(f"{z:.4f}" for z in slow))
     res["pendulum_nmte"] = errs.mean()
     res["pendulum_nmte_20s"] = errs20.mean()
-    # the seed's adiabatic test
+    # the paper's adiabatic test
     t0 = time.perf_counter()
     ad = pendulum_adiabatic_test(models, make_robot("double_pendulum"),
                                  eps=0.02 if quick else 0.005)

@@ -200,7 +200,7 @@ def test_record_video_writes_the_episode(tmp_path):
     from assm_gym.tasks import PerlinBox
     env = gym.make("assm_gym/DoublePendulum-Track-v0", render_mode="rgb_array",
                    task=PerlinBox(period=0.3))
-    env = gym.wrappers.RecordVideo(env, str(tmp_path), episode_trigger=lambda k: True,
+    env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda k: True,
                                    disable_logger=True)
     env.reset(seed=0)
     done = False
@@ -208,5 +208,5 @@ def test_record_video_writes_the_episode(tmp_path):
         *_, term, trunc, _ = env.step(np.zeros(2))
         done = term or trunc
     env.close()
-    videos = list(tmp_path.glob("*.mp4"))
+    videos = list((tmp_path / "videos").glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000

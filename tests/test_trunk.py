@@ -1,4 +1,4 @@
-"""Fast checks of the soft trunk simulator (issue 3, robots.md section 1).
+"""Fast checks of the soft trunk simulator (docs/robots.md, "The soft trunk").
 
 Figures (sag, spectrum, bowl, cylinder convergence) are printed by
 ``benchmarks/trunk_validation.py``; these tests hold their physics.
@@ -326,3 +326,16 @@ def test_cylinder_converges_toward_euler_bernoulli():
 
 def test_cylinder_finest_within_15_percent():
     assert _cylinder_ratio(4, 2.5) < 1.15          # 4819 nodes, a linear solve
+
+
+def test_shipped_cross_section_beam_check_and_stiffness_against_p2_reference():
+    """The shipped mesh's own figures (docs/robots.md, "How stiff the shipped mesh is"):
+    its cross-section is the stiffest of the beam check, and an independent FE library
+    (scikit-fem, quadratic tets) on the same mesh is softer than this FE's linear tets."""
+    from assm_gym.robots.trunk.beam_check import reference_tip_compliance, tip_compliance
+    shipped = _cylinder_ratio((8,), 11.0)
+    assert 1.6 < shipped < 2.0 and shipped > _cylinder_ratio(2, 5.0)
+    ours, n = tip_compliance()
+    assert n == 657
+    p2, _ = reference_tip_compliance(ds=11.0, ds_flank=1.15, n_rings=(8,))
+    assert 1.5 * ours < p2 < 3.0 * ours

@@ -1,4 +1,5 @@
-"""Interpolating static-SSM coefficients over the static points (methods.md, eqs. midw, poly_reg).
+"""Interpolating static-SSM coefficients over the static points (docs/methods.md,
+"Interpolation"; the paper's eqs. midw, poly_reg).
 
 Both interpolants act on a stack of flattened coefficient sets Z (N, P) at grid
 coordinates Q (N, g) and are evaluated for one query q (g,) or a batch (K, g), giving
@@ -90,8 +91,8 @@ class QPR:
 
 class RBF:
     """Thin-plate-spline radial basis interpolation (scipy's RBFInterpolator), exact at the
-    nodes and exact for affine fields: a smooth stand-in for the spline the seed used on
-    the pendulum's regular grid (it also takes scattered points)."""
+    nodes and exact for affine fields: a smooth stand-in for the spline the paper's
+    reference code used on the pendulum's regular grid (it also takes scattered points)."""
 
     def __init__(self, smoothing: float = 0.0) -> None:
         self.smoothing = float(smoothing)

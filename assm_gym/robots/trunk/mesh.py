@@ -1,6 +1,6 @@
 """A procedural, layered tetrahedral mesh of the notched, tapered trunk.
 
-Geometry (``robots.md`` section 1), in mm, with ``s`` the distance below the base:
+Geometry (docs/robots.md, "The soft trunk"), in mm, with ``s`` the distance below the base:
 a cone of length 195 mm whose radius tapers linearly from 13 mm (base, s = 0) to
 5 mm (tip), cut by 10 V-notches centred at ``s_k = 24 + 17.5 k`` (k = 0..9). The
 neck radius is 2.5 mm for k = 0..3 and 2.0 mm for k = 4..9; every notch spans

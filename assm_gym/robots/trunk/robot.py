@@ -1,4 +1,4 @@
-"""The soft trunk robot: a corotational FE model with 8 cables (``robots.md`` 1).
+"""The soft trunk robot: a corotational FE model with 8 cables (docs/robots.md, "The soft trunk").
 
 Units inside: mm, kg, s (force mN, stiffness mN/mm, stress kPa). World frame z up,
 base clamped at z = 0, the trunk hanging along -z. Inputs u = [L0..L3, S0..S3], the
