@@ -156,6 +156,8 @@ def main() -> None:
         axs[0].axhline(1.0, color="k", lw=0.8)
         axs[0].set_xlabel("nodes"); axs[0].set_ylabel("beam theory / FE deflection")
         axs[0].set_title("notch-free cylinder, no gravity"); axs[0].legend()
+        from matplotlib.ticker import NullFormatter
+        axs[0].xaxis.set_minor_formatter(NullFormatter())
         for pts, lab, sty in ((ours, "this FE (linear tets, B-bar)", "o-"),
                               (ref, "scikit-fem P2 tets", "s-")):
             nn, cc = zip(*pts)

@@ -1,4 +1,5 @@
-"""The paper's tracks (its section "Experiments"; docs/tasks.md) and the random-target variants.
+"""The paper's tracks (its sections "Closed-loop control results for soft trunk" and
+"Controlling soft elastic arms"; docs/tasks.md) and the random-target variants.
 
 Every class is a frozen dataclass: plain data, picklable, printable. Numbers are the
 paper's; where it is silent the choice is stated in the class docstring.

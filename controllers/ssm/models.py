@@ -1,5 +1,6 @@
 """The aSSM-reduced model and its zeroth- and first-order approximations (the paper's
-sections "Adiabatic SSM reduction" and "Approximations"; docs/methods.md, "Interpolation").
+sections "Adiabatic SSM reduction" and "Learning higher-order aSSM-reduced models from
+data"; docs/methods.md, "Interpolation").
 
 All three share one interface (:class:`SSMModel`):
 
