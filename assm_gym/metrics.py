@@ -56,18 +56,20 @@ def tube_fraction(z, track_points, radius: float) -> float:
     return float(np.mean(dist <= radius))
 
 
-def nmte_each(y_pred, y_true) -> np.ndarray:
+def nmte_each(y_pred, y_true, scale=None) -> np.ndarray:
     """Normalised mean trajectory error [%] of each trajectory of a batch (..., T, n) -> (...).
 
     Per trajectory: the mean over its T samples of ||y_pred - y_true|| divided by the
-    largest ||y_true|| of that trajectory. A 1-D array (T,) is one trajectory of scalars.
-    Raises ``ValueError`` where a true trajectory is identically zero (no scale).
+    largest ||y_true|| of that trajectory, or by a given ``scale`` (a common one, e.g. the
+    largest norm of a whole response the windows are cut from). A 1-D array (T,) is one
+    trajectory of scalars. Raises ``ValueError`` where a scale is zero.
     """
     y_pred, y_true = np.asarray(y_pred, float), np.asarray(y_true, float)
     if y_true.ndim == 1:
         y_true, y_pred = y_true[:, None], y_pred[:, None]
-    scale = np.linalg.norm(y_true, axis=-1).max(axis=-1)
-    if np.any(scale == 0):
+    if scale is None:
+        scale = np.linalg.norm(y_true, axis=-1).max(axis=-1)
+    if np.any(np.asarray(scale) == 0):
         raise ValueError("nmte: a true trajectory is identically zero")
     return 100.0 * np.linalg.norm(y_pred - y_true, axis=-1).mean(axis=-1) / scale
 

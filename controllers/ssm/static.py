@@ -169,11 +169,11 @@ class StaticSSM:
         return np.linalg.eigvals(self.R_[:, :lin.shape[0]])
 
     def reconstruction_error(self, decays, which: str = "test") -> float:
-        """Relative error [%] of y ~ W(V^T y) on the ``which`` split (the geometry alone)."""
+        """NMTE [%] of y ~ W(V^T y) over the ``which`` split's delay vectors taken as one
+        trajectory (the geometry alone)."""
         trajs, *_ = self._unpack(decays, which)
         Y = np.concatenate([self.embed(t) for t in trajs])
-        Yh = monomials(Y @ self.V_, self.exps_w_) @ self.W_.T
-        return float(100 * np.mean(np.linalg.norm(Yh - Y, axis=1)) / np.max(np.linalg.norm(Y, axis=1)))
+        return nmte(monomials(Y @ self.V_, self.exps_w_) @ self.W_.T, Y)
 
 
 def calibrate_B(obs, u, dt, V, R, exps_r, y_s, u_s, n_copies, fd_order=8, stride=1) -> np.ndarray:

@@ -88,8 +88,7 @@ def open_loop_validation(model, run, horizon: float = 0.05, fraction: float = 0.
     if normalise == "window":
         err = nmte_each(pred, truth)
     elif normalise == "response":
-        scale = np.max(np.linalg.norm(tip, axis=1))
-        err = 100 * np.linalg.norm(pred - truth, axis=-1).mean(axis=-1) / scale
+        err = nmte_each(pred, truth, scale=np.max(np.linalg.norm(tip, axis=1)))
     else:
         raise ValueError("normalise must be 'response' or 'window'")
     err = np.where(np.isfinite(err), err, np.inf)
