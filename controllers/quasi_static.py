@@ -37,9 +37,9 @@ class QuasiStaticPD(Controller):
         self._e_prev = None
         self._u_s = np.clip(np.zeros(spec.n_u), spec.u_low, spec.u_high)
 
-    def _pinv_jacobian(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
-        """Damped pseudo-inverse of d static_tip / du at ``u`` (whose equilibrium is ``state``)."""
-        J = self.spec.robot.static_jacobian(u, state)
+    def _pinv_jacobian(self, u: np.ndarray) -> np.ndarray:
+        """Damped pseudo-inverse of d static_tip / du at ``u``."""
+        J = self.spec.robot.static_jacobian(u)
         JJt = J @ J.T
         lam = self.damping * max(np.trace(JJt), 1e-300)
         return J.T @ np.linalg.inv(JJt + lam * np.eye(len(JJt)))
@@ -49,8 +49,8 @@ class QuasiStaticPD(Controller):
         r, lo, hi = self.spec.robot, self.spec.u_low, self.spec.u_high
         u_s = self._u_s
         for _ in range(self.newton_iters):
-            state, z_s = r.static_point(u_s)
-            G = self._pinv_jacobian(u_s, state)
+            z_s = r.static_tip(u_s)         # the robot's fastest static solve (the arms' sweep)
+            G = self._pinv_jacobian(u_s)
             u_s = np.clip(u_s + G @ (target - z_s), lo, hi)
         self._u_s = u_s
         e = target - tip

@@ -66,4 +66,4 @@ def test_quasi_static_pd_uses_the_robots_static_jacobian(monkeypatch):
     monkeypatch.setattr(Trunk, "static_jacobian", spy)
     res = run_episode(QuasiStaticPD(newton_iters=1), "assm_gym/Trunk-Figure8-v0", seed=0,
                       env_kwargs={"task_kwargs": {"period": 0.05}})
-    assert len(calls) == len(res.inputs) and all(calls)     # one per step, at a solved state
+    assert len(calls) == len(res.inputs) and not res.diverged     # one per control step

@@ -166,7 +166,7 @@ class Robot(ABC):
         tolerance near u = 0), stepping inward at the upper bound; an input with no
         static state counts as far away. Robots with an analytic one override it."""
         u = np.asarray(u, float)
-        f0 = self._tip_of(self._static_state(u) if state is None else state)
+        f0 = self.static_tip(u) if state is None else self._tip_of(state)
         h = 1e-3 * (self.u_high - self.u_low)
         J = np.empty((f0.size, self.n_u))
         for i in range(self.n_u):
