@@ -30,7 +30,7 @@ class Linearisation:
 
     def backward_euler(self, h: float):
         """Discrete r_{k+1} = A_d r_k + B_d u_{k+1} + c_d with A_d = (I - h A)^-1,
-        B_d = h (I - h A)^-1 B, c_d = h (I - h A)^-1 c (docs/methods.md, "The aSSM MPC")."""
+        B_d = h (I - h A)^-1 B, c_d = h (I - h A)^-1 c (docs/methods.md, "The MPC")."""
         d = self.A.shape[-1]
         M = np.linalg.inv(np.eye(d) - h * self.A)
         return M, h * M @ self.B, h * np.einsum("nij,nj->ni", M, self.c)
