@@ -85,11 +85,8 @@ def settling(cls, u, t_end):
     arm = cls()
     arm.state = arm.equilibrium(u)
     rest = np.array([0.0, 0.0, arm.length_scale])
-    d = [np.linalg.norm(arm.tip() - rest)]
-    while arm.time < t_end - 1e-9:
-        arm.step(np.zeros(arm.n_u))
-        d.append(np.linalg.norm(arm.tip() - rest))
-    d = np.array(d)
+    tips = arm.record(np.zeros((int(np.ceil(t_end / arm.dt - 1e-9)), arm.n_u)))[:, :arm.n_w]
+    d = np.linalg.norm(tips - rest, axis=-1)
     t = np.arange(len(d)) * arm.dt
     outside = np.nonzero(d > 0.01 * d[0])[0]
     return t[outside[-1] + 1], t, d
