@@ -97,7 +97,7 @@ ENTRIES: dict[str, Entry] = {e.name: e for e in [
     Entry("quasi-static-pd", lambda env_id: QuasiStaticPD(), PENDULUM + ARMS, privileged=True,
           models=lambda env_id: []),
     # the aSSM MPC and its first- and zeroth-order approximations on every track (settings:
-    # controllers/mpc/settings.py), the 4D aSSM on the planar figure-8, the seed's settings
+    # controllers/mpc/settings.py), the 4D aSSM on the planar figure-8, the paper's settings
     _assm_entry("assm-mpc", "adiabatic", TRACKS),
     _assm_entry("assm-mpc-first", "first", TRACKS),
     _assm_entry("assm-mpc-zeroth", "zeroth", TRACKS),

@@ -8,13 +8,34 @@ and TPWL (baselines/) are such models.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..ssm.models import Linearisation
-
 __all__ = ["Linearisation", "LocalModel", "PlanningModel"]
+
+
+@dataclass
+class Linearisation:
+    """Affine model along a reference (r_k, u_k), k = 0..N-1:
+
+    dr/dt ~ A_k r + B_k u + c_k,   z ~ H_k r + g_k  (u the total input).
+    """
+
+    A: np.ndarray   # (N, d, d)
+    B: np.ndarray   # (N, d, n_u)
+    c: np.ndarray   # (N, d)
+    H: np.ndarray   # (N, n_w, d)
+    g: np.ndarray   # (N, n_w)
+
+    def backward_euler(self, h: float):
+        """Discrete r_{k+1} = A_d r_k + B_d u_{k+1} + c_d with A_d = (I - h A)^-1,
+        B_d = h (I - h A)^-1 B, c_d = h (I - h A)^-1 c (docs/mpc.md)."""
+        d = self.A.shape[-1]
+        M = np.linalg.inv(np.eye(d) - h * self.A)
+        return M, h * M @ self.B, h * np.einsum("nij,nj->ni", M, self.c)
+
 
 
 @runtime_checkable

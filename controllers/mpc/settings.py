@@ -5,7 +5,7 @@ take their settings from :data:`TABLE` through :func:`closed_loop`. Task familie
 "free" (no workspace constraints) and "obstacles" (spherical obstacles), as the paper
 distinguishes them (a 0.02 s horizon without constraints, 0.05 s with). Presets:
 
-- "paper": the seed's settings (section 5: trunk Qz = I, Ru = 1e-3 I; short arm horizon
+- "paper": the paper's settings (its closed-loop sections: trunk Qz = I, Ru = 1e-3 I; short arm horizon
   0.1 s, Qz = 10 I, Ru = 0.8 I; long arm horizon 0.1 s, Qz = 100 I, Ru = 0.5 I);
 - "tuned": chosen by the recorded sweep on the robots' random-target tasks
   (``python benchmarks/mpc_sweep.py``), never on the evaluation tracks; the same

@@ -15,7 +15,8 @@ from .features import (delay_embed, delay_unembed, finite_difference, monomial_e
 from .fileio import SSMFileError
 from .interp import MIDW, QPR, RBF, procrustes
 from .fitting import StaticFits, StaticSettings, fit_static
-from .local import Linearisation, LocalSSM, Prediction
+from ..mpc.model import Linearisation
+from .local import LocalSSM, Prediction
 from .models import AdiabaticSSM, FirstOrderSSM, SSMModel, ZerothOrderSSM, load_model, make_model
 from .learning import learn
 from .probing import probe

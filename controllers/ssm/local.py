@@ -12,28 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..mpc.model import Linearisation
 from .features import _evaluator, rk4
-
-
-@dataclass
-class Linearisation:
-    """Affine model along a reference (r_k, u_k), k = 0..N-1:
-
-    dr/dt ~ A_k r + B_k u + c_k,   z ~ H_k r + g_k  (u the total input).
-    """
-
-    A: np.ndarray   # (N, d, d)
-    B: np.ndarray   # (N, d, n_u)
-    c: np.ndarray   # (N, d)
-    H: np.ndarray   # (N, n_w, d)
-    g: np.ndarray   # (N, n_w)
-
-    def backward_euler(self, h: float):
-        """Discrete r_{k+1} = A_d r_k + B_d u_{k+1} + c_d with A_d = (I - h A)^-1,
-        B_d = h (I - h A)^-1 B, c_d = h (I - h A)^-1 c (docs/methods.md, "The MPC")."""
-        d = self.A.shape[-1]
-        M = np.linalg.inv(np.eye(d) - h * self.A)
-        return M, h * M @ self.B, h * np.einsum("nij,nj->ni", M, self.c)
 
 
 @dataclass

@@ -38,7 +38,7 @@ import numpy as np
 from .features import _evaluator, current_selector, monomial_exponents, rk4
 from .fitting import StaticFits, StaticSettings, fit_static
 from .interp import make_interpolant
-from .local import Linearisation, LocalSSM, Prediction  # noqa: F401 (Linearisation: read here by controllers/mpc)
+from .local import LocalSSM, Prediction
 
 VARIANTS = ("adiabatic", "first", "zeroth")
 
