@@ -1,0 +1,165 @@
+"""Koopman static pregain: the fit, the LQR gain, the model file, closed loops (fast)."""
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.signal import cont2discrete
+
+import assm_gym  # noqa: F401
+from baselines import koopman as kp
+from controllers import EpisodeSpec, ZeroInput, run_episode
+from controllers.ssm import SSMFileError, finite_difference, probe
+
+
+def _linear_system(rng, n=4, m=2):
+    A = rng.normal(size=(n, n))
+    A -= (np.max(np.linalg.eigvals(A).real) + 0.5) * np.eye(n)     # stable
+    return A, rng.normal(size=(n, m))
+
+
+def test_least_squares_recovers_a_linear_system():
+    rng = np.random.default_rng(0)
+    A, B = _linear_system(rng)
+    w = rng.uniform(0.5, 3.0, size=(2, 3))
+    ph = rng.uniform(0, 2 * np.pi, size=(2, 3))
+
+    def u(t):
+        return np.sin(np.multiply.outer(np.atleast_1d(t), w) + ph).sum(-1)   # smooth input
+
+    dt = 0.01
+    t = np.arange(0, 20.0 + 1e-9, dt)
+    sol = solve_ivp(lambda s, y: A @ y + B @ u(s)[0], (0, t[-1]), rng.normal(size=4),
+                    t_eval=t, method="DOP853", rtol=1e-13, atol=1e-13)
+    Y = sol.y.T
+    m = 4
+    A_hat, B_hat = kp.fit_lti(Y[m:-m], finite_difference(Y, dt, 8), u(t)[m:-m])
+    assert np.max(np.abs(A_hat - A)) < 1e-8
+    assert np.max(np.abs(B_hat - B)) < 1e-8
+
+
+def test_static_map_is_recovered():
+    rng = np.random.default_rng(1)
+    G = rng.normal(size=(8, 3))
+    Z = rng.normal(size=(25, 3))
+    assert np.max(np.abs(kp.fit_static_gain(Z, Z @ G.T, ridge=0.0) - G)) < 1e-8
+    # the default ridge is negligible; a large one shrinks G
+    assert np.max(np.abs(kp.fit_static_gain(Z, Z @ G.T) - G)) < 1e-6
+    assert np.linalg.norm(kp.fit_static_gain(Z, Z @ G.T, ridge=10.0)) < 0.5 * np.linalg.norm(G)
+
+
+def test_lqr_gain_is_the_riccati_solution():
+    rng = np.random.default_rng(2)
+    A, B = _linear_system(rng, 6, 3)
+    Q, R, h = np.diag(rng.uniform(0.5, 2, 6)), np.diag(rng.uniform(0.1, 1, 3)), 0.01
+    K, P = kp.lqr_gain(A, B, Q, R, h)
+    Ad, Bd, *_ = cont2discrete((A, B, np.eye(6), np.zeros((6, 3))), h, method="zoh")
+    assert np.allclose(kp.zoh(A, B, h)[0], Ad, atol=1e-12)
+    # P solves the discrete algebraic Riccati equation ...
+    res = Ad.T @ P @ Ad - P - Ad.T @ P @ Bd @ np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad) + Q
+    assert np.max(np.abs(res)) < 1e-8 * np.max(np.abs(P))
+    # ... and K is the limit of the Riccati difference equation
+    Pk = Q.copy()
+    for _ in range(20000):
+        Kk = np.linalg.solve(R + Bd.T @ Pk @ Bd, Bd.T @ Pk @ Ad)
+        Pk = Q + Ad.T @ Pk @ (Ad - Bd @ Kk)
+    assert np.max(np.abs(K - Kk)) < 1e-8 * max(1.0, np.max(np.abs(K)))
+    assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K))) < 1
+
+
+def test_lift_and_regression_samples_are_aligned():
+    z = np.arange(20.0)[:, None] * np.array([1.0, 2.0])
+    Y = kp.lift(z)
+    assert np.array_equal(Y[3], [3, 6, 4, 8])          # (z_{k-1}, z_k)
+    u = np.ones((19, 1))
+    Ys, Yd, Us = kp.samples_of_run(z, u, 0.5, 8)
+    assert Ys.shape == Yd.shape == (len(Y) - 8, 4) and Us.shape == (len(Ys), 1)
+    assert np.allclose(Yd, [[2, 4, 2, 4]])              # dz/dt of a ramp of slope 1 per 0.5 s
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    path = tmp_path_factory.mktemp("kp") / "dp.npz"
+    probe("double_pendulum", seed=0, progress=False, grid=3, n_decays=1, n_test=0, t_decay=0.5,
+          t_ctrl=4.0, t_large=8.0).save(path)
+    return path
+
+
+def test_command_learns_a_model_file_that_round_trips(tiny_data, tmp_path, capsys):
+    out = tmp_path / "m.npz"
+    assert kp.main([str(tiny_data), "-o", str(out)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    m = kp.KoopmanModel.load(out)
+    again = kp.fit(tiny_data)
+    assert np.array_equal(m.A, again.A) and np.array_equal(m.G, again.G)   # same data, same fit
+    assert m.hash == again.save(tmp_path / "m2.npz")
+    assert m.robot == "double_pendulum" and m.dim == 4 and m.n_u == 2
+    # the pendulum's torques are odd in the angles: G is near its linearisation
+    mgl = 9.8
+    assert np.allclose(m.G, [[1.5 * mgl, 0.5 * mgl], [0.0, 0.5 * mgl]], atol=0.3)
+    raw = bytearray(out.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(SSMFileError):
+        kp.KoopmanModel.load(bad)
+    with pytest.raises(SSMFileError, match="koopman_model"):
+        kp.KoopmanModel.load(tiny_data)                 # a data set, not a model
+    assert kp.main([str(tmp_path / "none.npz")]) == 2
+
+
+def test_shipped_models_exist_for_every_robot():
+    for robot in ("double_pendulum", "trunk", "short_arm", "long_arm"):
+        m = kp.load_koopman(robot)
+        assert m.robot == robot and m.dim == 2 * m.n_w
+        assert m.G.shape == (m.n_u, m.n_w)
+        # the arms' fits are slightly unstable (max Re eig > 0); the LQR loop is stable
+        c = kp.KoopmanLQR(m)
+        Ad, Bd = kp.zoh(m.A, m.B, m.dt)
+        assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ c.K))) < 1
+
+
+def test_lqr_tracks_the_pendulum_track():
+    env = "assm_gym/DoublePendulum-Track-v0"
+    r = run_episode(kp.koopman_lqr(env), env, seed=0)
+    zero = run_episode(ZeroInput(), env, seed=0)
+    assert not r.diverged and r.controller == "koopman-lqr"
+    # measured 2.3e-4 rad^2 s against zero input's 1.22 (the pendulum is near-linear here)
+    assert r.metrics["ise"] < 1e-2 * zero.metrics["ise"]
+    assert r.metrics["tube_fraction"] == 1.0
+
+
+def test_model_refuses_another_robot():
+    ctrl = kp.KoopmanLQR(kp.load_koopman("double_pendulum"))
+    with pytest.raises(ValueError, match="robot"):
+        run_episode(ctrl, "assm_gym/Trunk-Figure8-v0", seed=0)
+    with pytest.raises(ValueError, match="Qz"):
+        kp.KoopmanLQR(kp.load_koopman("double_pendulum"), Qz=[1.0, 2.0, 3.0])
+
+
+def _short_run(ctrl, env_id, steps):
+    """The first ``steps`` control steps of an episode: (tip errors, zero-input errors)."""
+    errs = {}
+    for c in (ctrl, ZeroInput()):
+        env = gym.make(env_id)
+        obs, info = env.reset(seed=0)
+        c.reset(EpisodeSpec.from_env(env, c.privileged))
+        e = []
+        for _ in range(steps):
+            u = c.act(obs, info)
+            assert np.all(u >= env.unwrapped.robot.u_low) and np.all(u <= env.unwrapped.robot.u_high)
+            obs, _, term, _, info = env.step(u)
+            assert not term
+            e.append(np.linalg.norm(info["tip"] - info["target"]))
+        errs[c.name] = np.array(e)
+        env.close()
+    return errs
+
+
+@pytest.mark.parametrize("env_id,steps", [("assm_gym/Trunk-Figure8-v0", 150),
+                                          ("assm_gym/ShortArm-Trifolium-v0", 60),
+                                          ("assm_gym/LongArm-Spiral-v0", 60)])
+def test_lqr_runs_the_start_of_each_robots_track(env_id, steps):
+    errs = _short_run(kp.koopman_lqr(env_id), env_id, steps)
+    e, zero = errs["koopman-lqr"], errs["zero-input"]
+    assert np.all(np.isfinite(e))
+    assert e[steps // 2:].mean() < zero[steps // 2:].mean()
