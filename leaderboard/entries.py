@@ -1,62 +1,131 @@
-"""The table of leaderboard entries: controller name -> (factory, env ids it runs on).
+"""The table of leaderboard entries, the paper's feedback noise per env, and ``--quick``.
 
-A factory takes the env id and returns a fresh Controller (built inside the worker
-process, so entries need not pickle). :data:`REFERENCE` names, per env, the controller
-whose ISE is the denominator of the relative ISE.
+An :class:`Entry` is one competitor: a name, a factory ``factory(env_id) -> Controller``
+(called inside the worker, so the controller itself need not pickle), the env ids it
+runs on, whether it reads the simulator, its training budget and a family label.
+Adding a competitor is one line in :data:`ENTRIES`.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
+from assm_gym.envs.registry import ENVS
+from assm_gym.tasks import make_task
 from controllers import Controller, QuasiStaticPD, ZeroInput, pretrained_mpc
+from controllers.mpc import closed_loop, task_family
+from controllers.ssm.pretrained import pretrained_path
 
 PENDULUM = ("assm_gym/DoublePendulum-Track-v0",)
 ARMS = ("assm_gym/ShortArm-Trifolium-v0", "assm_gym/LongArm-Spiral-v0")
 TRUNK = ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-SphericalRandom-v0",
          "assm_gym/Trunk-SphericalRandomFast-v0", "assm_gym/Trunk-Pacman-v0",
          "assm_gym/Trunk-PacmanObstacles-v0")
+TRACKS = PENDULUM + ARMS + TRUNK
 
-# env id -> (shipped model recipe, variant, interpolation, settings over the robot's
-# PRESETS) of the aSSM MPC entries: the envs it was checked on in closed loop
-_RECIPE = {"assm_gym/DoublePendulum-Track-v0": ("double_pendulum", "adiabatic", "qpr", {}),
-           "assm_gym/Trunk-Figure8-v0": ("trunk_5d", "adiabatic", "midw", {}),
-           # the paper's 0.05 s horizon with obstacles
-           "assm_gym/Trunk-PacmanObstacles-v0": ("trunk_5d", "adiabatic", "midw", {"horizon": 5}),
-           "assm_gym/ShortArm-Trifolium-v0": ("short_arm_4d", "adiabatic", "qpr", {})}
+# the references of the relative ISE: the aSSM (the paper's convention) and zero input
+REFERENCE = "assm-mpc"
+ZERO = "zero-input"
 
-
-def _assm_mpc(env_id: str, variant: str | None = None) -> Controller:
-    recipe, default, interpolation, settings = _RECIPE[env_id]
-    return pretrained_mpc(recipe, variant or default, interpolation, **settings)
+# env id -> the paper's feedback-noise bound [workspace units]; the env widens the tube
+# by the bound (short arm: 1 cm, tube 15 -> 16 cm; long arm: 10 mm, tube 17.5 -> 18.5 cm;
+# the paper ran no noise on the trunk or the pendulum)
+NOISE: dict[str, float] = {"assm_gym/ShortArm-Trifolium-v0": 0.01,
+                           "assm_gym/LongArm-Spiral-v0": 0.01}
 
 
-ENTRIES: dict[str, tuple[Callable[[str], Controller], tuple[str, ...]]] = {
-    "zero-input": (lambda env_id: ZeroInput(), PENDULUM + ARMS + TRUNK),
+@dataclass(frozen=True)
+class Entry:
+    """One competitor of the leaderboard.
+
+    Attributes:
+        name: the row label (``controller`` column).
+        factory: ``factory(env_id) -> Controller``, a fresh controller per episode.
+        envs: the env ids it runs on.
+        privileged: whether it reads the simulator (marked in the tables).
+        budget: its training budget in words (``None``: nothing trained).
+        family: a group label (``"aSSM"``, ``"baseline"``, ``"linear"``, ``"RL"``).
+        models: ``models(env_id) -> paths`` of the files it loads, hashed into the cache
+            key; ``None`` hashes every shipped model file.
+    """
+
+    name: str
+    factory: Callable[[str], Controller]
+    envs: tuple[str, ...]
+    privileged: bool = False
+    budget: str | None = None
+    family: str = "baseline"
+    models: Callable[[str], list[Path]] | None = None
+
+
+_PROBING = "probing preset (<= 15 min, 2 cores)"  # controllers/ssm/probing.py PRESETS
+
+
+def _row(env_id: str):
+    """The closed-loop table's row for an env: (robot, family, ClosedLoop)."""
+    robot, task, _ = ENVS[env_id.split("/", 1)[1]]
+    family = task_family(make_task(task))
+    return robot, family, closed_loop(robot, family)
+
+
+def _assm_mpc(variant: str, recipe: str | None = None, preset: str = "tuned"):
+    """Factory of the aSSM MPC entry of one model variant, settings from the table."""
+    def factory(env_id: str) -> Controller:
+        robot, family, _ = _row(env_id)
+        name = {"adiabatic": "assm-mpc"}.get(variant, f"assm-mpc-{variant}")
+        name += "-4d" if recipe == "trunk_4d" else ""
+        name += "-paper" if preset == "paper" else ""
+        return pretrained_mpc(recipe, variant, robot=robot, family=family, preset=preset,
+                              name=name)
+
+    def files(env_id: str) -> list[Path]:
+        _, _, row = _row(env_id)
+        return [pretrained_path(recipe or row.recipe, variant, row.interpolation)]
+    return factory, files
+
+
+def _assm_entry(name: str, variant: str, envs, recipe: str | None = None,
+                preset: str = "tuned") -> Entry:
+    factory, files = _assm_mpc(variant, recipe, preset)
+    return Entry(name, factory, envs, budget=_PROBING, family="aSSM", models=files)
+
+
+ENTRIES: dict[str, Entry] = {e.name: e for e in [
+    Entry("zero-input", lambda env_id: ZeroInput(), TRACKS, models=lambda env_id: []),
     # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
-    "quasi-static-pd": (lambda env_id: QuasiStaticPD(), PENDULUM + ARMS),
-    # the aSSM MPC (controllers/assm_mpc.py, settings in its PRESETS) and its zeroth-order
-    # approximation; checked in closed loop on these envs only
-    "assm-mpc": (lambda env_id: _assm_mpc(env_id), tuple(_RECIPE)),
-    "assm-mpc-zeroth": (lambda env_id: _assm_mpc(env_id, "zeroth"),
-                        PENDULUM + ("assm_gym/Trunk-Figure8-v0", "assm_gym/Trunk-PacmanObstacles-v0")),
-}
+    Entry("quasi-static-pd", lambda env_id: QuasiStaticPD(), PENDULUM + ARMS, privileged=True,
+          models=lambda env_id: []),
+    # the aSSM MPC and its first- and zeroth-order approximations on every track (settings:
+    # controllers/mpc/settings.py), the 4D aSSM on the planar figure-8, the seed's settings
+    _assm_entry("assm-mpc", "adiabatic", TRACKS),
+    _assm_entry("assm-mpc-first", "first", TRACKS),
+    _assm_entry("assm-mpc-zeroth", "zeroth", TRACKS),
+    _assm_entry("assm-mpc-4d", "adiabatic", ("assm_gym/Trunk-Figure8-v0",), recipe="trunk_4d"),
+    _assm_entry("assm-mpc-paper", "adiabatic", TRUNK + ARMS, preset="paper"),
+]}
 
-REFERENCE: dict[str, str] = {**{e: "quasi-static-pd" for e in PENDULUM + ARMS},
-                             **{e: "zero-input" for e in TRUNK}}
+# ``--quick`` (README's ``make leaderboard``): every entry on these envs, full-length
+# episodes, one seed, with and without the paper's noise where it has one
+QUICK_ENVS = ("assm_gym/DoublePendulum-Track-v0", "assm_gym/ShortArm-Trifolium-v0",
+              "assm_gym/LongArm-Spiral-v0", "assm_gym/Trunk-Figure8-v0",
+              "assm_gym/Trunk-PacmanObstacles-v0")
+QUICK_SEEDS = (0,)
+FULL_SEEDS = (0, 1, 2, 3, 4)
 
 
 def make_controller(name: str, env_id: str) -> Controller:
-    """A fresh controller ``name`` for ``env_id``; raises listing the valid names."""
+    """A fresh controller of entry ``name`` for ``env_id``; raises listing the valid names."""
     try:
-        factory, _ = ENTRIES[name]
+        entry = ENTRIES[name]
     except KeyError:
         raise KeyError(f"unknown controller {name!r}; valid: {sorted(ENTRIES)}") from None
-    return factory(env_id)
+    return entry.factory(env_id)
 
 
-def default_envs() -> list[str]:
+def default_envs(entries=None) -> list[str]:
     """Every env id some entry runs on, in table order."""
     seen: dict[str, None] = {}
-    for _, envs in ENTRIES.values():
-        seen.update(dict.fromkeys(envs))
+    for entry in (entries or ENTRIES.values()):
+        seen.update(dict.fromkeys(entry.envs))
     return list(seen)
