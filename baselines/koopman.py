@@ -54,6 +54,8 @@ LQR_PRESETS: dict[str, dict] = {
     "short_arm": dict(Qz=10.0, Ru=1.5),
     "long_arm": dict(Qz=100.0, Ru=0.01),
 }
+# the paper's Koopman Ru in its arms' MPC (section 6), where it differs from the aSSM's
+PAPER_MPC_RU = {"short_arm": 1.5, "long_arm": 0.01}
 
 
 # -- fitting ---------------------------------------------------------------------------------
@@ -321,17 +323,36 @@ class KoopmanLQR(Controller):
         return np.clip(u, self.spec.u_low, self.spec.u_high)
 
 
-def _robot_of(env_id: str) -> str:
+def _env_of(env_id: str) -> tuple[str, str]:
+    """(robot name, task family) of a registered env id (with or without "assm_gym/")."""
     from assm_gym.envs.registry import ENVS
+    from assm_gym.tasks import make_task
+    from controllers.mpc import task_family
     key = env_id.split("/")[-1]
     if key not in ENVS:
-        raise ValueError(f"unknown env id {env_id!r}")
-    return ENVS[key][0]
+        raise ValueError(f"unknown env id {env_id!r}; known: {sorted(ENVS)}")
+    robot, task, _ = ENVS[key]
+    return robot, task_family(make_task(task))
 
 
 def koopman_lqr(env_id: str, **overrides) -> KoopmanLQR:
     """The ``koopman-lqr`` entry: the shipped model of the env's robot, the LQR preset."""
-    return KoopmanLQR(load_koopman(_robot_of(env_id)), **overrides)
+    return KoopmanLQR(load_koopman(_env_of(env_id)[0]), **overrides)
+
+
+def koopman_mpc(env_id: str, preset: str = "paper", **overrides):
+    """The ``koopman-mpc`` entry: the shipped linear model on the MPC core with the aSSM's
+    horizon and weights for the env's (robot, task family) (``controllers.mpc.closed_loop``)
+    and G Gamma as the input-cost centre (``input_cost="target"``). The default "paper"
+    preset is the seed's comparison (the same Qz, Ru for every model on the trunk; the
+    paper's Koopman Ru on the arms: short 1.5, long 0.01); ``preset="tuned"`` takes the
+    aSSM's tuned row unchanged."""
+    from controllers.mpc import MPC, closed_loop
+    robot, family = _env_of(env_id)
+    settings = closed_loop(robot, family, preset).settings.replace(input_cost="target")
+    if preset == "paper" and robot in PAPER_MPC_RU:
+        settings = settings.replace(Ru=PAPER_MPC_RU[robot])
+    return MPC(load_koopman(robot), settings, name="koopman-mpc", **overrides)
 
 
 # -- command line ------------------------------------------------------------------------------

@@ -163,3 +163,34 @@ def test_lqr_runs_the_start_of_each_robots_track(env_id, steps):
     e, zero = errs["koopman-lqr"], errs["zero-input"]
     assert np.all(np.isfinite(e))
     assert e[steps // 2:].mean() < zero[steps // 2:].mean()
+
+
+def test_mpc_on_the_core_tracks_the_pendulum_and_the_trunk_start():
+    from controllers.mpc import MPC
+    env = "assm_gym/DoublePendulum-Track-v0"
+    ctrl = kp.koopman_mpc(env)
+    assert isinstance(ctrl, MPC) and ctrl.name == "koopman-mpc" and not ctrl.privileged
+    assert ctrl.settings.cost.input_cost == "target"     # G Gamma is the input-cost centre
+    errs = _short_run(ctrl, env, 300)
+    e, zero = errs["koopman-mpc"], errs["zero-input"]
+    assert e[150:].mean() < 0.1 * zero[150:].mean()
+    assert ctrl.diagnostics()["solver_failures"] == 0
+    errs = _short_run(kp.koopman_mpc("assm_gym/Trunk-Figure8-v0"), "assm_gym/Trunk-Figure8-v0", 100)
+    assert errs["koopman-mpc"][50:].mean() < errs["zero-input"][50:].mean()
+
+
+def test_linear_local_model_is_consistent():
+    m = kp.load_koopman("trunk")
+    loc, y0 = m.localise(np.zeros((2, 3)) + [1.0, 2.0, 3.0], None)
+    assert np.allclose(y0, [1, 2, 3, 1, 2, 3])            # one sample at rest: both copies
+    r, u = np.random.default_rng(0).normal(size=(4, 6)), np.full((4, 8), 100.0)
+    lin = loc.linearise(r, u)
+    assert np.allclose(np.einsum("nij,nj->ni", lin.A, r) + np.einsum("nij,nj->ni", lin.B, u)
+                       + lin.c, loc.rhs(r, u))
+    assert np.allclose(np.einsum("nij,nj->ni", lin.H, r) + lin.g, r[:, 3:])
+    # the exact step against many small Euler steps
+    y = r.copy()
+    for _ in range(1000):
+        y = y + 1e-5 * loc.rhs(y, u)
+    assert np.allclose(loc.step(r, u, 0.01), y, rtol=1e-3, atol=1e-6)
+    assert np.allclose(m.static_inputs(np.ones((2, 3))), np.ones((2, 3)) @ m.G.T)
