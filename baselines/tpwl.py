@@ -435,6 +435,7 @@ def build(fe=None, n_runs: int = 5, t_run: float = 2.0, u_max: float = 250.0,
                       build_s=round(time.perf_counter() - t0, 1))
     errs = model.one_step_errors()
     model.info["one_step_error_max"] = float(errs.max())
+    model.info["one_step_error_median"] = float(np.median(errs))
     return model
 
 

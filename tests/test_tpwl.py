@@ -130,6 +130,11 @@ def test_shipped_trunk_set():
     errs = m.one_step_errors()
     assert np.isfinite(errs).all()
     assert m.info["one_step_error_max"] == pytest.approx(errs.max(), rel=1e-5)
+    # measured: median 4.6%, 90th percentile 11%, max 57% (the nearest point in reduced
+    # positions is not always the one the roll-out used; the trunk's forces are strongly
+    # nonlinear over sub-millimetre motions, so 491 points for 10 s of training)
+    assert np.median(errs) < s["threshold"]
+    assert m.n_points == m.info["n_points"] > 52
 
 
 def test_tpwl_mpc_runs_the_start_of_a_trunk_track():
