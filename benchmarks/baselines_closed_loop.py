@@ -8,7 +8,8 @@ koopman-mpc and tpwl the aSSM's row of the closed-loop table ("tuned", chosen on
 tasks), unchanged. Per (env, controller): ISE, ISE relative to the aSSM MPC (the table's
 model and settings, run here on the same env and seed) and to zero input, tube fraction,
 violation ratio, input components clipped by the env, median / 95th-percentile act() time
-[ms]. Ends with one ``name=value`` line per (env, controller): its ISE relative to the aSSM.
+[ms], and the highest tip and target z (the paper: TPWL cannot lift the trunk to Pacman's
+height). Ends with one ``name=value`` line per (env, controller): its ISE relative to the aSSM.
 """
 from __future__ import annotations
 
@@ -51,10 +52,14 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default="", help="run the cases whose env id contains this")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--controllers", default="",
+                    help="comma-separated subset (zero-input, assm-mpc, koopman-lqr, "
+                    "koopman-mpc, tpwl); zero-input and assm-mpc always run (the references)")
     args = ap.parse_args(argv)
+    keep = {c for c in args.controllers.split(",") if c} | {"zero-input", "assm-mpc"}
     print("env | controller | ISE | rel. aSSM | rel. zero | tube | violations | clipped | "
-          "act ms median (p95) | diverged | wall s")
-    print("|".join(["---"] * 11))
+          "act ms median (p95) | max z (target) | diverged | wall s")
+    print("|".join(["---"] * 12))
     headline = {}
     for env in TRACKS:
         if args.only not in env:
@@ -62,6 +67,8 @@ def main(argv=None) -> None:
         env_id = f"assm_gym/{env}"
         ise = {}
         for name, make in controllers_for(env_id):
+            if args.controllers and name not in keep:
+                continue
             t0 = time.perf_counter()
             try:
                 r = run_episode(make(), env_id, seed=args.seed)
@@ -74,7 +81,8 @@ def main(argv=None) -> None:
             rel_z = m["ise"] / ise["zero-input"]
             print(f"{env} | {name} | {m['ise']:.4g} | {rel_a:.3g} | {rel_z:.3g} | "
                   f"{m['tube_fraction']:.3f} | {m['violation_ratio']:.3f} | {m['n_clipped']} | "
-                  f"{m['solve_ms_median']:.2f} ({m['solve_ms_p95']:.2f}) | {m['diverged']} | "
+                  f"{m['solve_ms_median']:.2f} ({m['solve_ms_p95']:.2f}) | "
+                  f"{r.tips[:, -1].max():.3g} ({r.targets[:, -1].max():.3g}) | {m['diverged']} | "
                   f"{time.perf_counter() - t0:.0f}", flush=True)
             if name not in ("zero-input", "assm-mpc"):
                 key = env.rsplit("-v", 1)[0].lower().replace("-", "_")
