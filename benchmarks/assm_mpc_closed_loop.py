@@ -5,8 +5,8 @@
 
 An evaluation, not a tuning run: every setting comes from the closed-loop table
 (controllers/mpc/settings.py: "tuned", chosen on training tasks by
-benchmarks/mpc_sweep.py, and the seed's "paper" preset beside it). Prints, per (env,
-model, preset): ISE, ISE relative to zero input (run here on the same env and seed) and
+benchmarks/mpc_sweep.py, and the paper's settings, the "paper" preset, beside it).
+Prints, per (env, model, preset): ISE, ISE relative to zero input (run here on the same env and seed) and
 to the aSSM, RMSE, the median and 95th-percentile act() time [ms], the solver counts
 and, with obstacles, the violation ratio and the maximum violation.
 """

@@ -41,6 +41,10 @@ class _Figure8AllAxes(Figure8):
     scored_axes = None
 
 
+# the trunk settings the monolithic MPC's PRESETS gave (before the sweep chose new ones)
+OLD_TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5, input_cost="total")
+
+
 def test_core_reproduces_the_pre_refactor_mpc():
     """Inputs recorded from the monolithic aSSM MPC (commit 713bd47) on the same episodes."""
     ref = np.load(REFERENCE)
@@ -48,10 +52,11 @@ def test_core_reproduces_the_pre_refactor_mpc():
         "pend": (pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, None),
         "pend_cvxpy": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", backend="cvxpy"),
                        PENDULUM, None),
-        "fig8": (pretrained_mpc("trunk_5d", "adiabatic", "midw"), "assm_gym/Trunk-Figure8-v0",
-                 _Figure8AllAxes()),
-        "pacobs": (pretrained_mpc("trunk_5d", "adiabatic", "midw", horizon=5, obstacle_mode="soft",
-                                  obstacle_margin=0.0), "assm_gym/Trunk-PacmanObstacles-v0", None),
+        "fig8": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **OLD_TRUNK),
+                 "assm_gym/Trunk-Figure8-v0", _Figure8AllAxes()),
+        "pacobs": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **{**OLD_TRUNK, "horizon": 5},
+                                  obstacle_mode="soft", obstacle_margin=0.0),
+                   "assm_gym/Trunk-PacmanObstacles-v0", None),
     }
     for key, (mpc, env_id, task) in cases.items():
         u = _inputs(mpc, env_id, len(ref[key]), task)

@@ -1,12 +1,14 @@
 """Target trajectories: the paper's tracks and the random-target variants.
 
 ``TASKS`` is the one table of named tasks: name -> factory ``(seed=0, **kw) -> Task``.
+A new task subclasses :class:`Task` (helpers :func:`set_fields`,
+:func:`constant_speed_polyline`; docs/tasks.md, "Writing a task").
 """
 from __future__ import annotations
 
 from functools import partial
 
-from .base import Sphere, Task
+from .base import Sphere, Task, constant_speed_polyline, set_fields
 from .perlin import Perlin1D, UnitSignals
 from .tracks import (Figure8, Pacman, PerlinBox, PerlinCap, SphericalRandom, Spiral,
                      Trifolium, pacman_obstacles)
@@ -22,11 +24,13 @@ TASKS = {
     "pendulum_random": partial(PerlinBox, randomized=True),
     "pendulum_track": PerlinBox,
     "trunk_random": partial(SphericalRandom, randomized=True),
-    # caps inside each arm's reachable static workspace (benchmarks/arm_validation.py)
-    "short_arm_random": partial(PerlinCap, sphere_radius=0.995, max_polar=0.306, speed=0.2,
-                                randomized=True),
-    "long_arm_random": partial(PerlinCap, sphere_radius=3.0, max_polar=0.12, speed=0.1,
-                               randomized=True),
+    # caps within 1 cm of each arm's static workspace at the calibrated couple bound,
+    # out to polar angles beyond the arm tracks' (benchmarks/arm_workspace.py, docs/arms.md);
+    # speeds: 0.2 L/s short, 0.1 L/s long (about 40 s and 75 s episodes)
+    "short_arm_random": partial(PerlinCap, sphere_radius=0.995, max_polar=1.05, shrink=0.13,
+                                speed=0.2, randomized=True),
+    "long_arm_random": partial(PerlinCap, sphere_radius=2.995, max_polar=0.9, shrink=0.13,
+                               speed=0.3, randomized=True),
 }
 
 
@@ -39,6 +43,6 @@ def make_task(name: str, seed: int = 0, **kw) -> Task:
     return factory(seed, **kw)
 
 
-__all__ = ["TASKS", "make_task", "Task", "Sphere", "Perlin1D", "UnitSignals", "Figure8",
+__all__ = ["TASKS", "make_task", "Task", "Sphere", "set_fields", "constant_speed_polyline", "Perlin1D", "UnitSignals", "Figure8",
            "SphericalRandom", "Pacman", "pacman_obstacles", "Trifolium", "Spiral",
            "PerlinBox", "PerlinCap"]

@@ -1,4 +1,4 @@
-"""Probing a robot for SSM learning, as an experimenter would (methods.md, "Data").
+"""Probing a robot for SSM learning, as an experimenter would (docs/methods.md, "Probing").
 
 For N_u static inputs u_s (the zero input always included):
 
@@ -54,11 +54,13 @@ PRESETS: dict[str, dict] = {
     "trunk": dict(static="levels", n_static=25, levels=[0.0, 100.0, 250.0], n_decays=10,
                   n_test=2, t_decay=2.5, t_push=0.3, push=0.3, t_ctrl=6.0, delta=50.0,
                   knot_dt=0.1, t_large=30.0, delta_large=250.0, settle=0.0),
+    # arms: static points uniform (Latin hypercube) in the calibrated input box; the
+    # controlled runs' |u_d| is 10% of the bound (4.5 of 45 N m, 2 of 20 N m)
     "short_arm": dict(static="random", n_static=60, n_decays=8, n_test=2, t_decay=2.5,
-                      t_push=0.5, push=0.3, t_ctrl=10.0, delta=1.5, knot_dt=0.2,
+                      t_push=0.5, push=0.3, t_ctrl=10.0, delta=4.5, knot_dt=0.2,
                       t_large=40.0, delta_large="auto", settle=0.0),
     "long_arm": dict(static="random", n_static=40, n_decays=8, n_test=2, t_decay=6.0,
-                     t_push=1.0, push=0.3, t_ctrl=15.0, delta=0.3, knot_dt=0.5,
+                     t_push=1.0, push=0.3, t_ctrl=15.0, delta=2.0, knot_dt=0.5,
                      t_large=40.0, delta_large="auto", settle=0.0),
 }
 GENERIC = dict(static="random", n_static=16, n_decays=3, n_test=1, t_decay=5.0, t_push=1.0,
@@ -143,36 +145,22 @@ def _episode(spec, job: dict) -> dict:
         push = robot.check_input(u_s + rng.uniform(-1, 1, robot.n_u) * job["push"] * half)[0]
         for _ in range(int(round(job["t_push"] / dt))):
             robot.step(push)
-        n = int(round(job["t_decay"] / dt))
-        obs = np.empty((n + 1, obs_s.size))
-        obs[0] = robot.observable()
-        for k in range(n):
-            robot.step(u_s)
-            obs[k + 1] = robot.observable()
+        obs = robot.record(np.tile(u_s, (int(round(job["t_decay"] / dt)), 1)))
         return {"obs": obs, "obs_s": obs_s, "z_s": z_s}
     n = int(round(job["t"] / dt))
     ud = lhs_signal(n, dt, job["delta"], job["knot_dt"], rng, robot.n_u)
     U = np.stack([robot.check_input(u)[0] for u in u_s + ud])  # what the robot applies
-    obs = np.empty((n + 1, obs_s.size))
-    obs[0] = robot.observable()
-    for k in range(n):
-        robot.step(U[k])
-        obs[k + 1] = robot.observable()
-    return {"obs": obs, "u": U, "obs_s": obs_s, "z_s": z_s}
+    return {"obs": robot.record(U), "u": U, "obs_s": obs_s, "z_s": z_s}
 
 
 def _tip_index(robot) -> np.ndarray:
     """Which observable entries are the tip (found at a perturbed state, then restored)."""
-    saved, t = robot.state, robot.time
-    try:
+    with robot.preserved():
         rng = np.random.default_rng(12345)
         u = robot.u_low + (robot.u_high - robot.u_low) * rng.uniform(0.3, 0.7, robot.n_u)
         robot.reset()
-        for _ in range(3):
-            robot.step(u)
+        robot.record(np.tile(u, (3, 1)))
         obs, tip = robot.observable(), robot.tip()
-    finally:
-        robot.state, robot.time = saved, t
     idx = []
     for v in tip:
         hit = np.flatnonzero(np.isclose(obs, v, rtol=0, atol=1e-12 * max(1.0, abs(v))))
