@@ -340,13 +340,6 @@ def _local_model(fe, U, x_ref, u, h: float):
     return ri, A, B, c
 
 
-def backward_euler(A, B, c, h: float):
-    """Backward-Euler step r+ = A_d r + B_d u + c_d of r' = A r + B u + c over h (u held):
-    A_d = (I - h A)^-1, B_d = h A_d B, c_d = h A_d c (the MPC core's discretisation)."""
-    Ad = np.linalg.inv(np.eye(len(A)) - h * A)
-    return Ad, h * Ad @ B, h * Ad @ c
-
-
 def build(fe=None, n_runs: int = 5, t_run: float = 2.0, u_max: float = 250.0,
           knot_dt: float = 0.3, n_modes: int = 14, threshold: float = 0.1,
           floor_share: float = 0.05, seed: int = 0, inputs=None, progress: bool = True) -> TPWLModel:

@@ -54,12 +54,13 @@ GRID = {
     "double_pendulum": dict(horizon=[5, 10], Ru=[1e-1, 1e-2, 1e-3]),
     "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=["total", "static"]),
     "short_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6, 1e-7], input_cost=["total", "static"]),
-    "long_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6, 1e-7], input_cost=["total", "static"]),
+    # the long arm's episodes are the slowest: the paper's 0.1 s horizon only
+    "long_arm": dict(horizon=[5], Ru=[1e-5, 1e-6, 1e-7], input_cost=["total", "static"]),
 }
 # the random-target generator with fewer Perlin cells over a proportionally shorter
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
-           "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=2)}
+           "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=1)}
 OBSTACLE_GRID = dict(obstacle_margin=[0.25, 0.5, 1.0, 2.0])
 VARIANTS = ("adiabatic", "first", "zeroth")
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run

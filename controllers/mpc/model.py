@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Linearisation", "LocalModel", "PlanningModel"]
+__all__ = ["Linearisation", "LocalModel", "PlanningModel", "backward_euler"]
 
 
 @dataclass
@@ -30,12 +30,15 @@ class Linearisation:
     g: np.ndarray   # (N, n_w)
 
     def backward_euler(self, h: float):
-        """Discrete r_{k+1} = A_d r_k + B_d u_{k+1} + c_d with A_d = (I - h A)^-1,
-        B_d = h (I - h A)^-1 B, c_d = h (I - h A)^-1 c (docs/mpc.md)."""
-        d = self.A.shape[-1]
-        M = np.linalg.inv(np.eye(d) - h * self.A)
-        return M, h * M @ self.B, h * np.einsum("nij,nj->ni", M, self.c)
+        """The discrete model of each step, :func:`backward_euler`."""
+        return backward_euler(self.A, self.B, self.c, h)
 
+
+def backward_euler(A, B, c, h: float):
+    """r_{k+1} = A_d r_k + B_d u_{k+1} + c_d, the backward-Euler step of dr/dt = A r + B u + c
+    over h [s]: A_d = (I - h A)^-1, B_d = h A_d B, c_d = h A_d c; batched over leading axes."""
+    M = np.linalg.inv(np.eye(A.shape[-1]) - h * A)
+    return M, h * M @ B, h * np.einsum("...ij,...j->...i", M, c)
 
 
 @runtime_checkable
