@@ -156,7 +156,7 @@ def figure(rows: dict, path: Path) -> None:
             ax.set_xlabel("rho = sqrt(x^2 + y^2) [m]")
             ax.set_ylabel("z [m]")
             ax.set_title(f"{name}, |u_i| <= {row['bound']:g} N m: reach {row['reach']:.3f} m, "
-                         f"{100 * row['share']:.1f}% of the {task.name} in its tube")
+                         f"{100 * row['share']:.1f}% of the {task.name} in its tube", fontsize=9)
             ax.legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")
