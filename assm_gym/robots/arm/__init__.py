@@ -25,7 +25,8 @@ centerline and a damping couple nu * omega per unit length on the cross-sections
 
 Time stepping: PyElastica's ``PositionVerlet`` with a fixed substep of about 0.9 of the
 stability limit measured here (pyelastica 1.0.0, damped rod under constant, opposing,
-and bang-bang random couples at the bound, 6 s each); ``dt`` (the control period,
+and bang-bang random couples at the paper's bound, 6 s each; bang-bang couples on the
+corners of the calibrated box stay stable, ``tests/test_arms.py``); ``dt`` (the control period,
 default 0.02 s) is an integer number of substeps. Two equivalent integrators: the
 public ``stepper.step(sim, t, dt)`` loop, and one numba-jitted loop that calls the
 same PyElastica kernels in the same order for all substeps of a control step
