@@ -427,3 +427,20 @@ def test_static_workspace_reaches_the_documented_radius(name):
     # at the paper's bound the reach is far smaller (why the bound was calibrated)
     seed = make_robot(name, torque_limit=arm.spec.seed_torque_limit)
     assert max(np.hypot(*seed.static_tip(u * seed.torque_limit / B)[:2]) for u in U) < 0.6
+
+
+def test_spiral_precomputed_arc_lengths_give_the_constant_speed_track():
+    """The Spiral keeps its polyline's arc lengths: evaluating it equals interpolating the
+    polyline at constant speed from scratch, and equal time steps are equal arc steps."""
+    from assm_gym.tasks.tracks import Spiral
+
+    task = Spiral()
+    pts = task._table[1]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=-1))])
+    t = np.linspace(0.0, task.duration, 997)
+    q = t / task.duration * s[-1]
+    ref = np.stack([np.interp(q, s, pts[:, k]) for k in range(3)], axis=-1)
+    np.testing.assert_array_equal(task(t), ref)
+    steps = np.linalg.norm(np.diff(task(t), axis=0), axis=-1)
+    assert np.ptp(steps) < 1e-3 * steps.mean()
+    assert task(0.3 * task.duration).shape == (3,)
