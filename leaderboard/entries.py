@@ -12,6 +12,10 @@ from pathlib import Path
 from typing import Callable
 
 from assm_gym.envs.registry import ENVS
+from baselines.koopman import MODELS as KOOPMAN_MODELS
+from baselines.koopman import koopman_lqr, koopman_mpc
+from baselines.tpwl import MODELS as TPWL_MODELS
+from baselines.tpwl import tpwl_mpc
 from assm_gym.tasks import make_task
 from controllers import Controller, QuasiStaticPD, ZeroInput, pretrained_mpc
 from controllers.mpc import closed_loop, task_family
@@ -85,6 +89,10 @@ def _assm_mpc(variant: str, recipe: str | None = None, preset: str = "tuned"):
     return factory, files
 
 
+def _koopman_file(env_id: str) -> list[Path]:
+    return [KOOPMAN_MODELS / f"{_row(env_id)[0]}_koopman.npz"]
+
+
 def _assm_entry(name: str, variant: str, envs, recipe: str | None = None,
                 preset: str = "tuned") -> Entry:
     factory, files = _assm_mpc(variant, recipe, preset)
@@ -103,6 +111,15 @@ ENTRIES: dict[str, Entry] = {e.name: e for e in [
     _assm_entry("assm-mpc-zeroth", "zeroth", TRACKS),
     _assm_entry("assm-mpc-4d", "adiabatic", ("assm_gym/Trunk-Figure8-v0",), recipe="trunk_4d"),
     _assm_entry("assm-mpc-paper", "adiabatic", TRUNK + ARMS, preset="paper"),
+    # the linear baselines (baselines/): Koopman static pregain by LQR and on the MPC core
+    # with the aSSM's row of the table, TPWL (privileged: it reads the FE state) likewise
+    Entry("koopman-lqr", lambda env_id: koopman_lqr(env_id), TRACKS, budget=_PROBING,
+          family="linear", models=_koopman_file),
+    Entry("koopman-mpc", lambda env_id: koopman_mpc(env_id, preset="tuned"), TRACKS,
+          budget=_PROBING, family="linear", models=_koopman_file),
+    Entry("tpwl", lambda env_id: tpwl_mpc(env_id, preset="tuned"), TRUNK, privileged=True,
+          budget="5 Latin-hypercube FE runs", family="linear",
+          models=lambda env_id: [TPWL_MODELS / "trunk_tpwl.npz"]),
 ]}
 
 # ``--quick`` (README's ``make leaderboard``): every entry on these envs, full-length

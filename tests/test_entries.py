@@ -1,5 +1,6 @@
-"""Every MPC entry of the leaderboard runs the first second of each track it is entered on
-(settings from the closed-loop table) without a failed subproblem or a divergence."""
+"""Every model-based entry of the leaderboard (the aSSM variants, Koopman, TPWL) runs the
+first 40 steps of each track it is entered on (settings from the closed-loop table)
+without a failed subproblem or a divergence, inside the input box."""
 import gymnasium as gym
 import pytest
 
@@ -8,7 +9,8 @@ from controllers import run_episode
 from leaderboard.entries import ENTRIES, make_controller
 
 STEPS = 40
-CASES = [(name, env) for name, e in ENTRIES.items() if e.family == "aSSM" for env in e.envs]
+CASES = [(name, env) for name, e in ENTRIES.items() if e.family in ("aSSM", "linear")
+         for env in e.envs]
 
 
 @pytest.mark.parametrize("name,env_id", CASES)
@@ -18,6 +20,6 @@ def test_entry_runs_its_track(name, env_id):
     r = run_episode(ctrl, env, seed=0)
     assert ctrl.name == name
     assert not r.diverged and len(r.inputs) == STEPS
-    assert r.metrics["solver_failures"] == 0
+    assert r.metrics.get("solver_failures", 0) == 0     # the LQR has no solver
     spec = ctrl.spec
     assert (r.inputs >= spec.u_low).all() and (r.inputs <= spec.u_high).all()
