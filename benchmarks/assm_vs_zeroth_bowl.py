@@ -1,13 +1,14 @@
 """The aSSM MPC against its zeroth order on tracks drawn here on the trunk's bowl.
 
     python benchmarks/assm_vs_zeroth_bowl.py                 # 12 episodes, ~10 min on 1 core
-    python benchmarks/assm_vs_zeroth_bowl.py --input-cost total static
+    python benchmarks/assm_vs_zeroth_bowl.py --input-cost total static   # the table's row, each cost
 
 Tracks (none of the seven evaluation tracks; no setting is chosen on them): circles and
 five-petal stars (r = r0 (1 + 0.25 cos 5 th)) of radius r0 = 15, 25, 35 mm, one 10 s
 revolution, on the sphere z = R - sqrt(R^2 - x^2 - y^2), R = 50 mm (the SphericalRandom
 bowl), started on the track. Each runs the 5D aSSM (MIDW) and its zeroth order with the
-closed-loop table's "tuned" trunk settings, for each ``--input-cost``. Printed per
+closed-loop table's "tuned" trunk settings (``--input-cost``: with these input costs
+instead; default: the table's own). Printed per
 track: ISE (after the first second), the mean z error of the tip against the target
 (z_tip - z_target, mm) and the ratio aSSM / zeroth. Headline: the largest and the
 median ratio per input cost, and the ratio beyond 25 mm.
@@ -56,7 +57,8 @@ class BowlCurve(Task):
 
 
 def _run(variant: str, task: Task, input_cost: str):
-    mpc = pretrained_mpc(robot="trunk", variant=variant, input_cost=input_cost)
+    over = {} if input_cost == "table" else {"input_cost": input_cost}
+    mpc = pretrained_mpc(robot="trunk", variant=variant, **over)
     r = run_episode(mpc, ENV, seed=0, options={"task": task})
     late = r.t >= 1.0
     return {"ise": ise(r.t[late], r.tips[late], r.targets[late]),
@@ -66,7 +68,8 @@ def _run(variant: str, task: Task, input_cost: str):
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--input-cost", nargs="+", default=["total"])
+    ap.add_argument("--input-cost", nargs="+", default=["table"],
+                    help="input costs to compare (default: the table's)")
     ap.add_argument("--radii", type=float, nargs="+", default=[15.0, 25.0, 35.0])
     ap.add_argument("--n-jobs", type=int, default=1)
     args = ap.parse_args(argv)
