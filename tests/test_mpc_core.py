@@ -55,7 +55,8 @@ def test_core_reproduces_the_pre_refactor_mpc():
         "fig8": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **OLD_TRUNK),
                  "assm_gym/Trunk-Figure8-v0", _Figure8AllAxes()),
         "pacobs": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **{**OLD_TRUNK, "horizon": 5},
-                                  obstacle_mode="soft", obstacle_margin=0.0),
+                                  obstacle_mode="soft", obstacle_margin=0.0,
+                                  obstacle_offset=False),
                    "assm_gym/Trunk-PacmanObstacles-v0", None),
     }
     for key, (mpc, env_id, task) in cases.items():

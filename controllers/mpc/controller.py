@@ -85,13 +85,17 @@ class ObstacleSettings:
     constraint (the margin absorbs the linearisation error along the arc between the
     linearisation point and the solution) and falls back to "soft" for a subproblem that
     is infeasible; "soft" always allows one slack sigma >= 0 at cost
-    ``obstacle_penalty`` sigma (per workspace unit).
+    ``obstacle_penalty`` sigma (per workspace unit). ``obstacle_offset``: the constraints
+    see the model's tips shifted by the observed offset d = z_observed - z_model(r0) of the
+    current step (a reduced model's chart and lift do not return the observed tip
+    exactly; on the trunk the offset is of the order of the violations it causes).
     """
 
     obstacles: bool = True
     obstacle_mode: str = "hard"
     obstacle_penalty: float = 1e4
     obstacle_margin: float = 0.0
+    obstacle_offset: bool = True
 
 
 @dataclass(frozen=True)
@@ -274,8 +278,10 @@ class MPC(Controller):
              "v_prev": (self._u_applied - self._u_c) / self._S,
              "x0": np.concatenate([r_ref[1:].reshape(-1), v_ref.reshape(-1)])}
         if len(self._obs_rho):
-            # n^T (H r + g - c) >= rho, n the unit normal at the reference tip
-            z_ref = np.einsum("nij,nj->ni", lin.H, r_ref[1:]) + lin.g          # (N, w)
+            # n^T (H r + g + d - c) >= rho, n the unit normal at the reference tip, d the
+            # observed offset of the model's tip
+            g = lin.g + self._z_offset
+            z_ref = np.einsum("nij,nj->ni", lin.H, r_ref[1:]) + g              # (N, w)
             diff = z_ref[:, None, :] - self._obs_c[None]                       # (N, n_o, w)
             dist = np.linalg.norm(diff, axis=-1, keepdims=True)
             away = gamma[:, None, :] - self._obs_c[None]                       # fallback
@@ -283,7 +289,7 @@ class MPC(Controller):
                            away / np.maximum(np.linalg.norm(away, axis=-1, keepdims=True), 1e-300))
             q["Ao"] = np.einsum("now,nwd->nod", nrm, lin.H)
             q["bo"] = (self._obs_rho[None] + np.einsum("now,ow->no", nrm, self._obs_c)
-                       - np.einsum("now,nw->no", nrm, lin.g))
+                       - np.einsum("now,nw->no", nrm, g))
             q["omega_o"] = self.settings.obstacles.obstacle_penalty
             q["sigma_max"] = 0.0 if self.settings.obstacles.obstacle_mode == "hard" else INF
         return q
@@ -342,6 +348,13 @@ class MPC(Controller):
         r_ref = self._rollout(loc, r0, u_ref)
         if not np.all(np.isfinite(r_ref)):
             r_ref = np.tile(r0, (N + 1, 1))
+        self._z_offset = np.zeros(spec.n_w)
+        if len(self._obs_rho) and self.settings.obstacles.obstacle_offset:
+            lin0 = loc.linearise(r0[None], u_ref[:1])
+            z0 = lin0.H[0] @ r0 + lin0.g[0]
+            d = spec.split(obs)[0] - z0
+            if np.all(np.isfinite(d)):
+                self._z_offset = d
         gamma = self._targets(float(info["time"]))
         if self.settings.cost.input_cost == "target":
             u_t = np.asarray(m.static_inputs(gamma), float)
