@@ -13,7 +13,8 @@ zeroth order) on every seed; a variant's score of a setting is its median ISE ov
 seeds divided by its best median ISE over the grid; a setting's score is the geometric
 mean over the variants (obstacles family: a seed with a violation deeper than 0.05 mm
 counts as failed, and the share of failed runs is compared first). The setting with the
-lowest score is chosen, one per (robot, family), and written into
+lowest score among those with the paper's total-input cost is chosen (the "static" cost is
+swept beside it for the record: see docs/mpc.md), one per (robot, family), and written into
 controllers/mpc/settings.py by hand (its TABLE cites this sweep). Results go to
 ``benchmarks/results/mpc_sweep_<robot>_<family>.csv``; the last lines are the chosen
 settings as name=value.
@@ -61,7 +62,7 @@ GRID = {
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
            "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=1)}
-OBSTACLE_GRID = dict(obstacle_margin=[0.25, 0.5, 1.0, 2.0])
+OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5])
 VARIANTS = ("adiabatic", "first", "zeroth")
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run
 
@@ -165,7 +166,12 @@ def main(argv=None) -> None:
             meds.append(f"{np.median(ise):.4g}")
         print(" | ".join([str(x) for x in s] + meds + [f"{failed:.2f}", f"{g:.3f}"]))
     print(f"wrote {out}")
-    for k, v in zip(keys, ranked[0][0]):
+    # the "tuned" preset keeps the paper's total-input cost: "static" leaves the input
+    # directions the tracking cost does not see (redundant inputs, unscored axes,
+    # unreachable targets) unpenalised, and drifts there (docs/mpc.md)
+    chosen = next(s for s, _, _ in ranked
+                  if "input_cost" not in keys or s[keys.index("input_cost")] == "total")
+    for k, v in zip(keys, chosen):
         print(f"chosen_{k}={v}")
 
 

@@ -46,15 +46,16 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
     ("double_pendulum", "free", "paper"): ClosedLoop(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
-    # benchmarks/results/mpc_sweep_trunk_free.csv: best of horizon {2, 5} x Ru {1e-3 .. 1e-6}
-    # x input cost {total, static} (score 1.00; the paper's cost at the same Ru 1.38)
+    # benchmarks/results/mpc_sweep_trunk_free.csv: the best total-input-cost setting of
+    # horizon {2, 5} x Ru {1e-3 .. 1e-6} (score 1.38; "static" at the same horizon and Ru
+    # scored 1.00 but leaves input directions the tracking cost does not see unpenalised:
+    # see docs/mpc.md, "The static-height bias")
     ("trunk", "free", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="static")),
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5)),
     # the free row with the paper's 0.05 s horizon; the margin from
     # benchmarks/results/mpc_sweep_trunk_obstacles.csv
     ("trunk", "obstacles", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="static",
-                               obstacle_margin=0.2)),
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, obstacle_margin=0.25)),
     ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
     ("trunk", "obstacles", "paper"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
