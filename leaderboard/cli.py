@@ -24,7 +24,7 @@ _QUICK = textwrap.fill(", ".join(e.split("/")[-1] for e in QUICK_ENVS), 76,
                        break_on_hyphens=False, initial_indent=" " * 11, subsequent_indent=" " * 11)
 EPILOG = f"""\
 modes:
-  --quick  every entry on these envs, seeds {list(QUICK_SEEDS)}, full-length episodes, with and
+  --quick  every entry (but the slow ones: Entry.quick) on these envs, seeds {list(QUICK_SEEDS)}, full-length episodes, with and
            without the paper's noise (what `make leaderboard` runs; minutes on 2 cores):
 {_QUICK}
   --full   every entry on every env it runs on, seeds {list(FULL_SEEDS)}, both noise levels
@@ -113,7 +113,8 @@ def _arguments(argv):
         unknown = [n for n in args.controllers if n not in ENTRIES]
         if unknown:
             parser.error(f"unknown controller(s) {unknown}; valid: {list(ENTRIES)}")
-    entries = [ENTRIES[n] for n in dict.fromkeys(args.controllers or ENTRIES)]
+    default = [n for n, e in ENTRIES.items() if e.quick or not args.quick]
+    entries = [ENTRIES[n] for n in dict.fromkeys(args.controllers or default)]
     if args.envs:
         envs = _env_ids(parser, args.envs)
     else:

@@ -52,6 +52,7 @@ class Entry:
         family: a group label (``"aSSM"``, ``"baseline"``, ``"linear"``, ``"RL"``).
         models: ``models(env_id) -> paths`` of the files it loads, hashed into the cache
             key; ``None`` hashes every shipped model file.
+        quick: whether ``--quick`` runs it (False for an entry too slow for minutes).
     """
 
     name: str
@@ -61,6 +62,7 @@ class Entry:
     budget: str | None = None
     family: str = "baseline"
     models: Callable[[str], list[Path]] | None = None
+    quick: bool = True
 
 
 _PROBING = "probing preset (<= 15 min, 2 cores)"  # controllers/ssm/probing.py PRESETS
@@ -94,9 +96,9 @@ def _koopman_file(env_id: str) -> list[Path]:
 
 
 def _assm_entry(name: str, variant: str, envs, recipe: str | None = None,
-                preset: str = "tuned") -> Entry:
+                preset: str = "tuned", quick: bool = True) -> Entry:
     factory, files = _assm_mpc(variant, recipe, preset)
-    return Entry(name, factory, envs, budget=_PROBING, family="aSSM", models=files)
+    return Entry(name, factory, envs, budget=_PROBING, family="aSSM", models=files, quick=quick)
 
 
 ENTRIES: dict[str, Entry] = {e.name: e for e in [
@@ -107,19 +109,20 @@ ENTRIES: dict[str, Entry] = {e.name: e for e in [
     # the aSSM MPC and its first- and zeroth-order approximations on every track (settings:
     # controllers/mpc/settings.py), the 4D aSSM on the planar figure-8, the paper's settings
     _assm_entry("assm-mpc", "adiabatic", TRACKS),
-    _assm_entry("assm-mpc-first", "first", TRACKS),
+    _assm_entry("assm-mpc-first", "first", TRACKS, quick=False),
     _assm_entry("assm-mpc-zeroth", "zeroth", TRACKS),
     _assm_entry("assm-mpc-4d", "adiabatic", ("assm_gym/Trunk-Figure8-v0",), recipe="trunk_4d"),
-    _assm_entry("assm-mpc-paper", "adiabatic", TRUNK + ARMS, preset="paper"),
+    _assm_entry("assm-mpc-paper", "adiabatic", TRUNK + ARMS, preset="paper", quick=False),
     # the linear baselines (baselines/): Koopman static pregain by LQR and on the MPC core
     # with the aSSM's row of the table, TPWL (privileged: it reads the FE state) likewise
     Entry("koopman-lqr", lambda env_id: koopman_lqr(env_id), TRACKS, budget=_PROBING,
           family="linear", models=_koopman_file),
     Entry("koopman-mpc", lambda env_id: koopman_mpc(env_id, preset="tuned"), TRACKS,
           budget=_PROBING, family="linear", models=_koopman_file),
+    # ~1 s a step with obstacles (a 491-point set on a stiff model): not in --quick
     Entry("tpwl", lambda env_id: tpwl_mpc(env_id, preset="tuned"), TRUNK, privileged=True,
           budget="5 Latin-hypercube FE runs", family="linear",
-          models=lambda env_id: [TPWL_MODELS / "trunk_tpwl.npz"]),
+          models=lambda env_id: [TPWL_MODELS / "trunk_tpwl.npz"], quick=False),
 ]}
 
 # ``--quick`` (README's ``make leaderboard``): every entry on these envs, full-length
