@@ -1,0 +1,70 @@
+"""Score the shipped RL agents on every fixed track of their robot, beside zero input.
+
+    python benchmarks/rl_agents.py [ROBOT ...]      # default: every shipped agent
+
+One harness episode (seed 0) per (controller, track), as the leaderboard runs them;
+the aSSM MPC's ISE is read from ``leaderboard/results/leaderboard.csv`` where it has
+an entry. Prints a Markdown table, writes ``benchmarks/results/rl_agents.csv`` and
+ends with one ``name=value`` line per (robot, track). Evaluation only: no setting of
+the agents is chosen from these tracks.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from baselines.rl import ROBOTS, make_rl_controller  # noqa: E402
+from baselines.rl.agents import agent_path, atomic_write, budget, load_agent  # noqa: E402
+from controllers import ZeroInput, run_episode  # noqa: E402
+
+
+def mpc_ise() -> dict[str, float]:
+    path = ROOT / "leaderboard" / "results" / "leaderboard.csv"
+    if not path.exists():
+        return {}
+    with open(path) as f:
+        return {r["env"].split("/")[-1]: float(r["ise"]) for r in csv.DictReader(f)
+                if r.get("controller") == "assm-mpc"}
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("robots", nargs="*", help=f"default: every shipped agent of {sorted(ROBOTS)}")
+    a = p.parse_args(argv)
+    robots = a.robots or [r for r in ROBOTS if agent_path(r).exists()]
+    mpc = mpc_ise()
+    rows = []
+    for robot in robots:
+        card = load_agent(agent_path(robot))[1]
+        for track in ROBOTS[robot][1]:
+            agent = run_episode(make_rl_controller(track), f"assm_gym/{track}", seed=0).metrics
+            zero = run_episode(ZeroInput(), f"assm_gym/{track}", seed=0).metrics
+            rows.append({"robot": robot, "env": track, "rl_ise": agent["ise"], "zero_ise": zero["ise"],
+                         "rl_over_zero": agent["ise"] / zero["ise"],
+                         "assm_mpc_ise": mpc.get(track, float("nan")),
+                         "rl_over_mpc": agent["ise"] / mpc[track] if track in mpc else float("nan"),
+                         "rl_violation_ratio": agent["violation_ratio"],
+                         "rl_tube_fraction": agent["tube_fraction"], "rl_diverged": agent["diverged"],
+                         "rl_solve_ms_median": agent["solve_ms_median"], "budget": budget(card)})
+    keys = list(rows[0])
+    print("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys))
+    for r in rows:
+        print("| " + " | ".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r.values()) + " |")
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write(ROOT / "benchmarks" / "results" / "rl_agents.csv", buf.getvalue().encode())
+    for r in rows:
+        print(f"{r['env']}_rl_over_zero={r['rl_over_zero']:.4g}")
+    print(f"beats_zero_everywhere={int(all(r['rl_over_zero'] < 1 for r in rows))}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,154 @@
+"""The RL baseline: training, saving, reloading, the shipped agents and their cards."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import assm_gym  # noqa: F401,E402
+from baselines.rl import ROBOTS, Trainer, load_agent, make_rl_controller  # noqa: E402
+from baselines.rl.agents import AGENTS_DIR  # noqa: E402
+from baselines.rl.envs import make_training_venv  # noqa: E402
+from controllers import SB3Policy, run_episode  # noqa: E402
+from controllers.base import EpisodeSpec  # noqa: E402
+
+SHIPPED = sorted(p.stem for p in AGENTS_DIR.glob("*.zip"))
+TINY = {"learning_starts": 300, "buffer_size": 5_000, "batch_size": 64,
+        "policy_kwargs": {"net_arch": [32, 32]}}
+SHORT = {"task_kwargs": {"period": 2.0}}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """1,500 SAC steps on the pendulum's random tracks (2 s long), then resumed to 2,000."""
+    run_dir = tmp_path_factory.mktemp("rl")
+    kw = dict(seed=3, hyper=TINY, subprocess=False, eval_seeds=(10 ** 6,), env_kwargs=SHORT)
+    model = Trainer("pendulum", run_dir, **kw).run(1_500, eval_every=1_000, checkpoint_every=1_000,
+                                                   progress=False)
+    first = model.num_timesteps
+    resumed = Trainer("pendulum", run_dir, **kw)
+    model = resumed.run(2_000, resume=True, eval_every=1_000, checkpoint_every=1_000, progress=False)
+    return run_dir, first, model, resumed
+
+
+def _observations(env_id: str, n: int, seed: int = 0):
+    env = gym.make(f"assm_gym/{env_id}")
+    obs, _ = env.reset(seed=seed)
+    spec = EpisodeSpec.from_env(env, False)
+    rng = np.random.default_rng(seed)
+    out = [obs]
+    for _ in range(n - 1):
+        obs, *_ = env.step(rng.uniform(env.unwrapped.robot.u_low, env.unwrapped.robot.u_high))
+        out.append(obs)
+    return spec, out
+
+
+def test_tiny_training_saves_resumes_and_reloads(tiny_run):
+    run_dir, first, model, trainer = tiny_run
+    assert first == 1_500 and model.num_timesteps == 2_000
+    assert [r["steps"] for r in trainer.history] == [1_000, 1_500, 2_000]  # log kept across resume
+    assert all(np.isfinite(r["ise"]) and r["ise"] > 0 for r in trainer.history)
+    reloaded, card = load_agent(run_dir / "final.zip")
+    assert card["steps"] == 2_000 and card["robot"] == "double_pendulum"
+    assert card["observation"]["size"] == 2 * (4 + 5) and card["action"]["low"] == [-10.0, -10.0]
+    spec, observations = _observations("DoublePendulum-Random-v0", 30)
+    live, loaded = SB3Policy(model, card=card), SB3Policy(reloaded, card=card)
+    live.reset(spec)
+    loaded.reset(spec)
+    a = np.array([live.act(o, {}) for o in observations])
+    b = np.array([loaded.act(o, {}) for o in observations])
+    np.testing.assert_array_equal(a, b)
+    assert np.all(np.abs(a) <= 10) and np.ptp(a, axis=0).max() > 1e-3   # acts, not constant
+    # the same seed gives the same agent
+    again = SB3Policy(load_agent(run_dir / "final.zip")[0], card=card)
+    again.reset(spec)
+    np.testing.assert_array_equal(b, [again.act(o, {}) for o in observations])
+
+
+def test_deployed_policy_sees_what_training_saw(tiny_run):
+    """The Controller's features and normalisation equal the training wrappers' + VecNormalize."""
+    from stable_baselines3.common.vec_env import VecNormalize
+    run_dir, _, _, _ = tiny_run
+    model, card = load_agent(run_dir / "final.zip")
+    norm = card["obs_normalisation"]
+    venv = VecNormalize(make_training_venv("DoublePendulum-Random-v0", 1, 11, 0.1, -100.0, 0.98,
+                                           subprocess=False, env_kwargs=SHORT), training=False, norm_reward=False,
+                        clip_obs=norm["clip_obs"], epsilon=norm["epsilon"])
+    venv.obs_rms.mean, venv.obs_rms.var = np.array(norm["mean"]), np.array(norm["var"])
+    policy = SB3Policy(model, card=card)
+    env = gym.make("assm_gym/DoublePendulum-Random-v0", **SHORT)
+    obs, _ = env.reset(seed=11)
+    policy.reset(EpisodeSpec.from_env(env, False))
+    x = venv.reset()
+    for _ in range(20):
+        np.testing.assert_allclose(policy.policy_input(obs), x[0], rtol=1e-5, atol=1e-5)
+        a_norm = model.predict(x, deterministic=True)[0]
+        u = env.unwrapped.robot.u_low + (a_norm[0] + 1) * 0.5 * 20.0
+        obs, *_ = env.step(u)
+        x, *_ = venv.step(a_norm)
+    venv.close()
+
+
+@pytest.mark.skipif(not SHIPPED, reason="no shipped agent")
+@pytest.mark.parametrize("robot", SHIPPED)
+def test_shipped_agent_acts_on_every_track(robot):
+    for track in ROBOTS[robot][1]:
+        policy = make_rl_controller(track)
+        assert policy.card["robot"] == robot and policy.card["steps"] > 0
+        spec, observations = _observations(track, 5)
+        policy.reset(spec)
+        actions = np.array([policy.act(o, {}) for o in observations])
+        assert actions.shape == (5, spec.n_u) and np.all(np.isfinite(actions))
+        assert np.all(actions >= spec.u_low) and np.all(actions <= spec.u_high)
+
+
+@pytest.mark.skipif(not SHIPPED, reason="no shipped agent")
+def test_mismatched_agents_raise(tmp_path):
+    robot = SHIPPED[0]
+    other = next(t for r, (_, tracks) in ROBOTS.items() if r != robot for t in tracks)
+    with pytest.raises(ValueError, match="trained on"):
+        make_rl_controller(other, path=AGENTS_DIR / f"{robot}.zip")
+    own = ROBOTS[robot][1][0]
+    policy = make_rl_controller(own)
+    with pytest.raises(ValueError, match="preview"):        # another observation layout
+        run_episode(policy, f"assm_gym/{own}", env_kwargs={"preview": (1, 2)})
+    with pytest.raises(ValueError, match="robot"):          # another robot, same sizes or not
+        run_episode(policy, f"assm_gym/{other}")
+    # a card that is not the zip's
+    shutil.copy(AGENTS_DIR / f"{robot}.zip", tmp_path / "a.zip")
+    card = json.loads((AGENTS_DIR / f"{robot}.json").read_text())
+    card["weights_sha256"] = "0" * 64
+    (tmp_path / "a.json").write_text(json.dumps(card))
+    with pytest.raises(ValueError, match="SHA-256"):
+        load_agent(tmp_path / "a.zip")
+    with pytest.raises(FileNotFoundError):
+        load_agent(tmp_path / "missing.zip")
+    with pytest.raises(KeyError, match="no RL agent"):
+        make_rl_controller("Cartpole-v1")
+
+
+def test_evaluate_policy_on_a_registered_env(tiny_run):
+    """SB3's evaluate_policy on the registered env gives the harness's return, same seed."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecNormalize
+    run_dir, _, _, _ = tiny_run
+    model, card = load_agent(run_dir / "final.zip")
+    norm = card["obs_normalisation"]
+    venv = VecNormalize(make_training_venv("DoublePendulum-Random-v0", 1, 5, 0.1, -100.0, 0.98,
+                                           subprocess=False, env_kwargs=SHORT), training=False, norm_reward=False)
+    venv.obs_rms.mean, venv.obs_rms.var = np.array(norm["mean"]), np.array(norm["var"])
+    returns, lengths = evaluate_policy(model, venv, n_eval_episodes=1, deterministic=True,
+                                       return_episode_rewards=True)
+    venv.close()
+    env = gym.wrappers.RecordEpisodeStatistics(gym.make("assm_gym/DoublePendulum-Random-v0", **SHORT))
+    result = run_episode(SB3Policy(model, card=card), env, seed=5)
+    assert lengths[0] == len(result.inputs) == 200
+    # Monitor records the env's own reward (under the training wrappers): the harness's return
+    np.testing.assert_allclose(returns[0], env.return_queue[-1], rtol=1e-4)
+    assert returns[0] < 0
