@@ -70,11 +70,15 @@ class SB3Policy(Controller):
         name: the leaderboard name.
         deterministic: use the policy's mean action.
         card: a shipped agent's card (dict), or ``None`` for a raw model.
+        torch_threads: if set, ``torch.set_num_threads`` at every reset (process-wide):
+            a small MLP runs fastest on one thread, and on a busy machine a second
+            one costs ~50 ms a step (0.6 ms with one); ``None`` leaves torch alone.
     """
 
     def __init__(self, model, name: str = "sb3", deterministic: bool = True,
-                 card: dict | None = None) -> None:
+                 card: dict | None = None, torch_threads: int | None = 1) -> None:
         self.model, self.name, self.deterministic, self.card = model, name, deterministic, card
+        self.torch_threads = torch_threads
         if card is not None:
             if card.get("features") != FEATURES:
                 raise ValueError(f"{name}: card features {card.get('features')!r}, this "
@@ -86,6 +90,9 @@ class SB3Policy(Controller):
 
     def reset(self, spec: EpisodeSpec) -> None:
         super().reset(spec)
+        if self.torch_threads is not None:
+            import torch
+            torch.set_num_threads(self.torch_threads)
         if self.card is not None:
             check_card(self.card, spec, self.name)
             expected = spec.n_w * (4 + len(spec.preview))

@@ -52,7 +52,7 @@ def _observations(env_id: str, n: int, seed: int = 0):
 def test_tiny_training_saves_resumes_and_reloads(tiny_run):
     run_dir, first, model, trainer = tiny_run
     assert first == 1_500 and model.num_timesteps == 2_000
-    assert [r["steps"] for r in trainer.history] == [1_000, 1_500, 2_000]  # log kept across resume
+    assert [r["steps"] for r in trainer.history] == [0, 1_000, 1_500, 2_000]  # log kept across resume
     assert all(np.isfinite(r["ise"]) and r["ise"] > 0 for r in trainer.history)
     reloaded, card = load_agent(run_dir / "final.zip")
     assert card["steps"] == 2_000 and card["robot"] == "double_pendulum"

@@ -140,8 +140,12 @@ def make_rl_controller(env_id: str, path: str | os.PathLike | None = None,
 def budget(card: dict) -> str:
     """The training budget of an agent, for the leaderboard: steps and wall time."""
     h = card["wall_s"] / 3600
-    return (f"{card['algorithm']} {card['steps']:,} steps, {h:.2f} h on {card['n_envs']} "
+    text = (f"{card['algorithm']} {card['steps']:,} steps, {h:.2f} h on {card['n_envs']} "
             f"envs ({card['machine_short']})")
+    if card.get("trained_steps", card["steps"]) != card["steps"]:
+        text += (f"; best held-out of {card['trained_steps']:,} steps "
+                 f"({card['trained_wall_s'] / 3600:.2f} h)")
+    return text
 
 
 __all__ = ["ROBOTS", "save_agent", "load_agent", "make_rl_controller", "agent_path", "budget",

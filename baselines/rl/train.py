@@ -8,6 +8,7 @@ samples, not gradient steps, the scarce resource. PPO stays available (``--algo 
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import io
 import json
@@ -95,7 +96,7 @@ class Trainer:
         if self.algo not in ("SAC", "PPO"):
             raise ValueError(f"algo must be SAC or PPO, got {algo!r}")
         base = SAC_DEFAULTS if self.algo == "SAC" else PPO_DEFAULTS
-        self.hyper = {**base, **(hyper or {})}
+        self.hyper = copy.deepcopy({**base, **(hyper or {})})   # SB3 edits policy_kwargs
         self.reward_scale = reward_scale or PRESETS[self.robot]["reward_scale"]
         self.subprocess = subprocess
         self.eval_seeds = tuple(int(s) for s in eval_seeds)
@@ -173,6 +174,7 @@ class Trainer:
         if not resume:
             self.zero = evaluate(ZeroInput(), self.env_id, self.eval_seeds, self.env_kwargs)
             self.history = []
+            self._evaluate(model, SB3Policy, None)    # the untrained policy: the curve's start
         else:
             self.zero = json.loads((self.ckpt / "state.json").read_text())["zero_input"]
         trainer = self
