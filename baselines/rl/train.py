@@ -14,6 +14,7 @@ import io
 import json
 import math
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -29,9 +30,10 @@ PRESETS: dict[str, dict] = {
     "double_pendulum": {"steps": 150_000, "reward_scale": 0.1},
     "trunk": {"steps": 100_000, "reward_scale": 0.1},
     "short_arm": {"steps": 100_000, "reward_scale": 0.1},
-    "long_arm": {"steps": 100_000, "reward_scale": 0.1},
+    # its random tracks last 228 s (11,426 steps): one held-out track per evaluation
+    "long_arm": {"steps": 100_000, "reward_scale": 0.1, "eval_episodes": 1},
 }
-#: SAC hyper-parameters shared by every robot (small networks: the zips stay ~100 kB).
+#: SAC hyper-parameters shared by every robot (2 x 128 networks: ~400 kB zips).
 SAC_DEFAULTS = {"learning_rate": 1e-3, "buffer_size": 200_000, "batch_size": 256,
                 "gamma": 0.98, "tau": 0.02, "train_freq": 1, "gradient_steps": 1,
                 "learning_starts": 2_000, "ent_coef": "auto",
@@ -106,8 +108,10 @@ class Trainer:
         self.best_ise = math.inf
 
     # -- building ---------------------------------------------------------------------
-    def _venv(self):
-        return make_training_venv(self.env_id, self.n_envs, self.seed, self.reward_scale,
+    def _venv(self, steps: int = 0):
+        # a resumed run seeds its envs from the checkpoint's step count: new tracks, and
+        # the same checkpoint resumes the same way (not bit-identical to an unbroken run)
+        return make_training_venv(self.env_id, self.n_envs, self.seed + steps, self.reward_scale,
                                   REWARD_FLOOR, self.hyper["gamma"], self.subprocess,
                                   self.env_kwargs)
 
@@ -127,7 +131,8 @@ class Trainer:
     def _resume(self):
         from stable_baselines3 import PPO, SAC
         from stable_baselines3.common.vec_env import VecNormalize
-        venv = VecNormalize.load(str(self.ckpt / "vecnormalize.pkl"), self._venv())
+        steps = json.loads((self.ckpt / "state.json").read_text())["steps"]
+        venv = VecNormalize.load(str(self.ckpt / "vecnormalize.pkl"), self._venv(steps))
         algo = SAC if self.algo == "SAC" else PPO
         model = algo.load(self.ckpt / "model.zip", env=venv, device="cpu",
                           tensorboard_log=_tensorboard_dir(self.run_dir))
@@ -217,14 +222,19 @@ class Trainer:
                 self.bar.close()
 
         remaining = steps - model.num_timesteps
-        if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=Callback(), reset_num_timesteps=not resume,
-                        tb_log_name=self.algo)
-        if not self.history or self.history[-1]["steps"] != model.num_timesteps:
-            self._evaluate(model, SB3Policy, None)
-        self.save_checkpoint(model)
-        save_agent(model, self.card(model, self.history[-1]), self.run_dir / "final.zip")
-        model.get_env().close()
+        try:
+            if remaining > 0:
+                try:
+                    model.learn(total_timesteps=remaining, callback=Callback(),
+                                reset_num_timesteps=not resume, tb_log_name=self.algo)
+                except KeyboardInterrupt:   # Ctrl-C / SIGTERM: keep what was learnt
+                    print(f"interrupted at {model.num_timesteps} steps; saving", flush=True)
+            if not self.history or self.history[-1]["steps"] != model.num_timesteps:
+                self._evaluate(model, SB3Policy, None)
+            self.save_checkpoint(model)
+            save_agent(model, self.card(model, self.history[-1]), self.run_dir / "final.zip")
+        finally:
+            model.get_env().close()
         return model
 
     def _evaluate(self, model, policy_cls, logger) -> None:
@@ -289,14 +299,19 @@ def main(argv=None) -> None:
     p.add_argument("--run-dir", default=None, help="default runs/rl/ROBOT")
     p.add_argument("--eval-every", type=int, default=10_000, help="env steps between evaluations")
     p.add_argument("--checkpoint-every", type=int, default=20_000)
+    p.add_argument("--eval-episodes", type=int, default=None,
+                   help="held-out tracks per evaluation (default per robot, 3 or 1)")
     p.add_argument("--ship", choices=("best", "final"), default=None,
                    help="copy this agent of the run to baselines/agents/ROBOT.zip (+ .json) "
                         "and its curve to benchmarks/figures")
     a = p.parse_args(argv)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)   # `kill` stops like Ctrl-C
     robot = robot_name(a.robot)
     run_dir = Path(a.run_dir or f"runs/rl/{robot}")
     steps = a.steps or PRESETS[robot]["steps"]
-    trainer = Trainer(robot, run_dir, seed=a.seed, algo=a.algo, n_envs=a.n_envs)
+    n_eval = a.eval_episodes or PRESETS[robot].get("eval_episodes", len(EVAL_SEEDS))
+    trainer = Trainer(robot, run_dir, seed=a.seed, algo=a.algo, n_envs=a.n_envs,
+                      eval_seeds=tuple(10 ** 6 + i for i in range(n_eval)))
     trainer.run(steps, resume=a.resume, eval_every=a.eval_every,
                 checkpoint_every=a.checkpoint_every)
     last = trainer.history[-1]
