@@ -152,3 +152,22 @@ def test_evaluate_policy_on_a_registered_env(tiny_run):
     # Monitor records the env's own reward (under the training wrappers): the harness's return
     np.testing.assert_allclose(returns[0], env.return_queue[-1], rtol=1e-4)
     assert returns[0] < 0
+
+
+def test_training_wrappers():
+    """[-1, 1] actions reach the input box; the reward is the env's, floored and scaled."""
+    from baselines.rl.envs import wrap_for_training
+    env = wrap_for_training(gym.make("assm_gym/DoublePendulum-Random-v0"), 0.1, -100.0, 0.98)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (18,) and np.all(obs[16:] == 0)       # no velocity at the first step
+    floored = 0
+    for _ in range(150):                                      # full torque flings the pendulum
+        obs, r, term, trunc, info = env.step(np.ones(2, dtype=np.float32))
+        raw = -(np.linalg.norm(info["tip"] - info["target"]) / env.unwrapped.tube_radius) ** 2
+        assert r == pytest.approx(0.1 * max(raw, -100.0))
+        floored += raw < -100
+    assert floored > 0 and env.unwrapped.robot.u_high[0] == 10.0
+    np.testing.assert_allclose(obs[2:4] - obs[:2], obs[14:16], atol=1e-5)   # the error feature
+    assert np.linalg.norm(obs[16:]) > 1.0                     # a moving tip has a velocity
+    with pytest.raises(ValueError):
+        wrap_for_training(gym.make("assm_gym/DoublePendulum-Random-v0"), 0.1, 0.0, 0.98)

@@ -137,6 +137,11 @@ def make_rl_controller(env_id: str, path: str | os.PathLike | None = None,
     return SB3Policy(model, name=name or f"{card['algorithm'].lower()}-rl", card=card)
 
 
+def training_budget(env_id: str) -> str:
+    """The training budget of the shipped agent of ``env_id``'s robot (reads its card only)."""
+    return budget(json.loads(agent_path(env_id).with_suffix(".json").read_text()))
+
+
 def budget(card: dict) -> str:
     """The training budget of an agent, for the leaderboard: steps and wall time."""
     h = card["wall_s"] / 3600
@@ -149,5 +154,6 @@ def budget(card: dict) -> str:
 
 
 __all__ = ["ROBOTS", "save_agent", "load_agent", "make_rl_controller", "agent_path", "budget",
+           "training_budget",
            "atomic_write", "versions", "machine", "layout_of"]
 
