@@ -5,7 +5,8 @@
 One harness episode (seed 0) per (controller, track), as the leaderboard runs them;
 the aSSM MPC's ISE is read from ``leaderboard/results/leaderboard.csv`` where it has
 an entry. Prints a Markdown table, writes ``benchmarks/results/rl_agents.csv`` and
-ends with one ``name=value`` line per (robot, track). Evaluation only: no setting of
+ends with one ``name=value`` line per (robot, track). An episode that diverged
+(``rl_completed`` < 1) does not count as beating zero input. Evaluation only: no setting of
 the agents is chosen from these tracks.
 """
 from __future__ import annotations
@@ -51,6 +52,7 @@ def main(argv=None) -> None:
                          "rl_over_mpc": agent["ise"] / mpc[track] if track in mpc else float("nan"),
                          "rl_violation_ratio": agent["violation_ratio"],
                          "rl_tube_fraction": agent["tube_fraction"], "rl_diverged": agent["diverged"],
+                         "rl_completed": agent["completed"],
                          "rl_solve_ms_median": agent["solve_ms_median"], "budget": budget(card)})
     keys = list(rows[0])
     print("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys))
@@ -63,7 +65,8 @@ def main(argv=None) -> None:
     atomic_write(ROOT / "benchmarks" / "results" / "rl_agents.csv", buf.getvalue().encode())
     for r in rows:
         print(f"{r['env']}_rl_over_zero={r['rl_over_zero']:.4g}")
-    print(f"beats_zero_everywhere={int(all(r['rl_over_zero'] < 1 for r in rows))}")
+    # a diverged episode's ISE covers only the steps before the blow-up: no win
+    print(f"beats_zero_everywhere={int(all(r['rl_over_zero'] < 1 and not r['rl_diverged'] for r in rows))}")
 
 
 if __name__ == "__main__":
