@@ -17,11 +17,12 @@ def training_curve(card_path: str | Path, out: str | Path | None = None) -> Path
     rows = card["evaluations"]
     steps = [r["steps"] for r in rows]
     out = Path(out or FIGURES / f"rl_{card['robot']}_training.png")
+    n = len(card["evaluation"]["seeds"])
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6), constrained_layout=True)
     a.semilogy(steps, [r["ise"] for r in rows], "o-", label=card["algorithm"])
     a.axhline(rows[0]["zero_input_ise"], color="k", ls="--", label="zero input")
     a.set(xlabel="env steps", ylabel=f"ISE [{card['observation']['units']}$^2$ s]",
-          title=f"{card['env_id']}: held-out ISE ({len(card['evaluation']['seeds'])} tracks)")
+          title=f"{card['env_id']}: held-out ISE ({n} track{'s' if n > 1 else ''})")
     b.plot(steps, [r["return"] for r in rows], "o-", label=card["algorithm"])
     b.axhline(rows[0]["zero_input_return"], color="k", ls="--", label="zero input")
     b.set(xlabel="env steps", ylabel="episode return (env reward)", title="held-out return")

@@ -26,12 +26,13 @@ from .agents import AGENTS_DIR, atomic_write, layout_of, machine, save_agent, ve
 from .envs import ROBOTS, make_training_venv, robot_name
 
 #: Per-robot settings, chosen on the random-target envs only (see the README).
+#: ``steps`` are the shipped agents' budgets (README, "Training RL agents").
 PRESETS: dict[str, dict] = {
-    "double_pendulum": {"steps": 150_000, "reward_scale": 0.1},
-    "trunk": {"steps": 100_000, "reward_scale": 0.1},
-    "short_arm": {"steps": 100_000, "reward_scale": 0.1},
+    "double_pendulum": {"steps": 20_000, "reward_scale": 0.1, "eval_every": 10_000},
+    "trunk": {"steps": 60_000, "reward_scale": 0.1, "eval_every": 10_000},
+    "short_arm": {"steps": 70_000, "reward_scale": 0.1, "eval_every": 5_000},
     # its random tracks last 228 s (11,426 steps): one held-out track per evaluation
-    "long_arm": {"steps": 100_000, "reward_scale": 0.1, "eval_episodes": 1},
+    "long_arm": {"steps": 60_000, "reward_scale": 0.1, "eval_every": 10_000, "eval_episodes": 1},
 }
 #: SAC hyper-parameters shared by every robot (2 x 128 networks: ~400 kB zips).
 SAC_DEFAULTS = {"learning_rate": 1e-3, "buffer_size": 200_000, "batch_size": 256,
@@ -297,7 +298,8 @@ def main(argv=None) -> None:
     p.add_argument("--algo", choices=("sac", "ppo"), default="sac")
     p.add_argument("--n-envs", type=int, default=2, help="parallel envs (worker processes)")
     p.add_argument("--run-dir", default=None, help="default runs/rl/ROBOT")
-    p.add_argument("--eval-every", type=int, default=10_000, help="env steps between evaluations")
+    p.add_argument("--eval-every", type=int, default=None,
+                   help="env steps between evaluations (default per robot)")
     p.add_argument("--checkpoint-every", type=int, default=20_000)
     p.add_argument("--eval-episodes", type=int, default=None,
                    help="held-out tracks per evaluation (default per robot, 3 or 1)")
@@ -312,7 +314,7 @@ def main(argv=None) -> None:
     n_eval = a.eval_episodes or PRESETS[robot].get("eval_episodes", len(EVAL_SEEDS))
     trainer = Trainer(robot, run_dir, seed=a.seed, algo=a.algo, n_envs=a.n_envs,
                       eval_seeds=tuple(10 ** 6 + i for i in range(n_eval)))
-    trainer.run(steps, resume=a.resume, eval_every=a.eval_every,
+    trainer.run(steps, resume=a.resume, eval_every=a.eval_every or PRESETS[robot]["eval_every"],
                 checkpoint_every=a.checkpoint_every)
     last = trainer.history[-1]
     print(f"steps={last['steps']}\nwall_s={trainer.wall_s:.0f}\neval_ise={last['ise']:.6g}\n"
