@@ -34,7 +34,7 @@ PRESETS: dict[str, dict] = {
     # its random tracks last 228 s (11,426 steps): one held-out track per evaluation
     "long_arm": {"steps": 60_000, "reward_scale": 0.1, "eval_every": 10_000, "eval_episodes": 1},
 }
-#: SAC hyper-parameters shared by every robot (2 x 128 networks: ~400 kB zips).
+#: SAC hyper-parameters shared by every robot (2 x 128 networks: ~1 MB zips).
 SAC_DEFAULTS = {"learning_rate": 1e-3, "buffer_size": 200_000, "batch_size": 256,
                 "gamma": 0.98, "tau": 0.02, "train_freq": 1, "gradient_steps": 1,
                 "learning_starts": 2_000, "ent_coef": "auto",
