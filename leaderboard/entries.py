@@ -48,7 +48,8 @@ class Entry:
         factory: ``factory(env_id) -> Controller``, a fresh controller per episode.
         envs: the env ids it runs on.
         privileged: whether it reads the simulator (marked in the tables).
-        budget: its training budget in words (``None``: nothing trained).
+        budget: its training budget in words (``None``: nothing trained), or a function
+            of the env id (an agent trained per robot).
         family: a group label (``"aSSM"``, ``"baseline"``, ``"linear"``, ``"RL"``).
         models: ``models(env_id) -> paths`` of the files it loads, hashed into the cache
             key; ``None`` hashes every shipped model file.
@@ -59,10 +60,15 @@ class Entry:
     factory: Callable[[str], Controller]
     envs: tuple[str, ...]
     privileged: bool = False
-    budget: str | None = None
+    budget: str | Callable[[str], str] | None = None
     family: str = "baseline"
     models: Callable[[str], list[Path]] | None = None
     quick: bool = True
+
+    def budget_for(self, env_id: str) -> str:
+        """The training budget in words for ``env_id`` ("" if nothing was trained)."""
+        b = self.budget(env_id) if callable(self.budget) else self.budget
+        return b or ""
 
 
 _PROBING = "probing preset (<= 15 min, 2 cores)"  # controllers/ssm/probing.py PRESETS
@@ -89,6 +95,21 @@ def _assm_mpc(variant: str, recipe: str | None = None, preset: str = "tuned"):
         _, _, row = _row(env_id)
         return [pretrained_path(recipe or row.recipe, variant, row.interpolation)]
     return factory, files
+
+
+def _rl(env_id: str) -> Controller:
+    from baselines.rl import make_rl_controller   # stable-baselines3 and torch: the rl extra
+    return make_rl_controller(env_id)
+
+
+def _rl_budget(env_id: str) -> str:
+    from baselines.rl import training_budget
+    return training_budget(env_id)
+
+
+def _rl_file(env_id: str) -> list[Path]:
+    from baselines.rl.agents import agent_path
+    return [agent_path(env_id)]
 
 
 def _koopman_file(env_id: str) -> list[Path]:
@@ -123,6 +144,8 @@ ENTRIES: dict[str, Entry] = {e.name: e for e in [
     Entry("tpwl", lambda env_id: tpwl_mpc(env_id, preset="tuned"), TRUNK, privileged=True,
           budget="5 Latin-hypercube FE runs", family="linear",
           models=lambda env_id: [TPWL_MODELS / "trunk_tpwl.npz"], quick=False),
+    # SAC agents trained on each robot's random-target env (baselines/rl), one per robot
+    Entry("sac-rl", _rl, TRACKS, budget=_rl_budget, family="RL", models=_rl_file),
 ]}
 
 # ``--quick`` (README's ``make leaderboard``): every entry on these envs, full-length

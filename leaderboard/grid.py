@@ -69,7 +69,7 @@ def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None) 
 def _base_row(job: Job) -> dict:
     return {"controller": job.entry.name, "family": job.entry.family, "env_id": job.env_id,
             "seed": job.seed, "noise": job.noise, "noise_bound": job.noise_bound,
-            "privileged": job.entry.privileged, "training_budget": job.entry.budget or "",
+            "privileged": job.entry.privileged, "training_budget": job.entry.budget_for(job.env_id),
             "max_steps": job.max_steps if job.max_steps is not None else "",
             "status": "ok", "error": ""}
 
