@@ -53,15 +53,16 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
     ("trunk", "free", "tuned"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5)),
     # the free row with the paper's 0.05 s horizon; the margin from
-    # benchmarks/results/mpc_sweep_trunk_obstacles.csv
+    # benchmarks/results/mpc_sweep_trunk_obstacles.csv (the fewest runs deeper than 0.05 mm)
     ("trunk", "obstacles", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, obstacle_margin=0.25)),
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, obstacle_margin=0.5)),
     ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
     ("trunk", "obstacles", "paper"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
     ("short_arm", "free", "tuned"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=1e-5)),
     ("short_arm", "free", "paper"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8)),
-    ("long_arm", "free", "tuned"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-3)),
+    # benchmarks/results/mpc_sweep_long_arm_free.csv (horizon 5; Ru 1e-5 .. 1e-7 x cost)
+    ("long_arm", "free", "tuned"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-5)),
     ("long_arm", "free", "paper"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5)),
 }
 
