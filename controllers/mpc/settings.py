@@ -59,6 +59,8 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
     ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
     ("trunk", "obstacles", "paper"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
+    # benchmarks/results/mpc_sweep_short_arm_free.csv: the best total-cost setting of
+    # horizon {5, 10} x Ru {1e-4 .. 1e-7} (score 2.82; "static" at the same point 2.02)
     ("short_arm", "free", "tuned"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=1e-5)),
     ("short_arm", "free", "paper"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8)),
     # benchmarks/results/mpc_sweep_long_arm_free.csv (horizon 5; Ru 1e-5 .. 1e-7 x cost)
