@@ -7,7 +7,8 @@ import pytest
 import assm_gym  # noqa: F401
 from assm_gym.tasks import PerlinBox, Sphere
 from controllers import ZeroInput, load_pretrained, run_episode
-from controllers.assm_mpc import ASSMMPC
+from controllers.assm_mpc import ASSMMPC, SSMPlanningModel
+from controllers.mpc import MPC, closed_loop
 
 ENV = "assm_gym/DoublePendulum-Track-v0"
 # the pendulum's 2D SSM moves the tip along one mode shape within a horizon; the learned
@@ -100,11 +101,24 @@ class _BoxWithSphere(PerlinBox):
         return (Sphere(tuple(float(x) for x in self(0.6 * self.duration)), 0.03),)
 
 
-def test_linearised_obstacles_keep_the_tip_out(models):
+def test_soft_obstacles_keep_the_tip_mostly_out(models):
     task = {"task": _BoxWithSphere(period=3.0)}
-    free, avoid = (run_episode(ASSMMPC(models["adiabatic"], obstacles=flag, **SETTINGS), ENV,
-                               seed=0, options=task).metrics for flag in (False, True))
+    free, avoid = (run_episode(ASSMMPC(models["adiabatic"], obstacles=flag, obstacle_mode="soft",
+                                       **SETTINGS), ENV, seed=0, options=task).metrics
+                   for flag in (False, True))
     # measured: violation ratio 0.033 -> 0.013, max violation 17.4 -> 5.5 mrad
     assert free["max_violation"] > 0.01
     assert avoid["max_violation"] < 0.5 * free["max_violation"]
     assert avoid["violation_ratio"] < 0.6 * free["violation_ratio"]
+
+
+def test_hard_obstacles_keep_the_tip_out(models):
+    task = {"task": _BoxWithSphere(period=3.0)}
+    kw = dict(closed_loop("double_pendulum").settings.flat())
+    run = {mode: run_episode(MPC(SSMPlanningModel(models["adiabatic"]), **{**kw, **extra}), ENV,
+                             seed=0, options=task).metrics
+           for mode, extra in {"free": {"obstacles": False},
+                               "hard": {"obstacle_mode": "hard", "obstacle_margin": 0.005}}.items()}
+    assert run["free"]["max_violation"] > 0.01            # the unconstrained tip goes through
+    assert run["hard"]["max_violation"] < 0.1 * run["free"]["max_violation"]
+    assert run["hard"]["solver_failures"] == 0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import assm_gym  # noqa: F401
-from assm_gym.tasks import Figure8, PerlinBox, Sphere
+from assm_gym.tasks import Figure8, PerlinBox
 from controllers import load_pretrained, run_episode
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel, pretrained_mpc
 from controllers.base import EpisodeSpec
@@ -86,27 +86,6 @@ def test_every_ssm_variant_is_a_planning_model():
         mpc = ASSMMPC(load_pretrained("trunk_5d", v, "midw"))
         assert mpc.name == {"adiabatic": "assm-mpc"}.get(v, f"assm-mpc-{v}")
         assert mpc.model.n_w == 3 and mpc.model.n_u == 8 and not mpc.privileged
-
-
-@dataclass(frozen=True)
-class _SphereOnTrack(PerlinBox):
-    """The pendulum track with a sphere of 0.03 rad on it at 60% of the episode."""
-
-    @property
-    def obstacles(self):
-        return (Sphere(tuple(float(x) for x in self(0.6 * self.duration)), 0.03),)
-
-
-def test_hard_obstacles_keep_the_tip_out(pendulum):
-    task = {"task": _SphereOnTrack(period=3.0)}
-    kw = dict(closed_loop("double_pendulum").settings.flat())
-    run = {mode: run_episode(MPC(SSMPlanningModel(pendulum), **{**kw, **extra}), PENDULUM,
-                             seed=0, options=task).metrics
-           for mode, extra in {"free": {"obstacles": False},
-                               "hard": {"obstacle_mode": "hard", "obstacle_margin": 0.005}}.items()}
-    assert run["free"]["max_violation"] > 0.01            # the unconstrained tip goes through
-    assert run["hard"]["max_violation"] < 0.1 * run["free"]["max_violation"]
-    assert run["hard"]["solver_failures"] == 0
 
 
 def test_a_failed_qp_gives_a_bounded_input_and_is_counted(pendulum, monkeypatch):
