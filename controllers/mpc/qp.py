@@ -125,6 +125,7 @@ class DirectQP:
 
     def __init__(self, N, d, n_u, w, LrS, Ldu, opts, n_o: int = 0):
         import osqp
+        opts = dict(opts)           # "tight" is this class's, not OSQP's
         from scipy import sparse
         self.N, self.d, self.n_u, self.n_o = N, d, n_u, n_o
         nr, nv = N * d, N * n_u
@@ -181,6 +182,12 @@ class DirectQP:
         self.osqp, self.sparse, self.opts = osqp, sparse, opts
         self.solver = None
         self.fallbacks = 0          # solves OSQP did not finish, handed to Clarabel
+        self.tight_solves = 0       # solves re-run to the tight tolerance (polish failed)
+        # a coarse ADMM tolerance is enough where polishing succeeds (it returns the
+        # active-set solution); ``tight`` is the tolerance of a re-solve where it does not
+        tight = opts.pop("tight", None)
+        self.coarse = {k: opts[k] for k in ("eps_abs", "eps_rel") if k in opts}
+        self.tight = tight if (tight and opts.get("polishing")) else None
 
     def _pattern(self, mask):
         """(rows, cols, indptr) of a boolean mask in CSC order."""
@@ -241,6 +248,13 @@ class DirectQP:
         if q.get("x0") is not None:
             self.solver.warm_start(x=np.concatenate([q["x0"], np.zeros(n - nr - nv)]))
         res = self.solver.solve(raise_error=False)
+        if res.info.status_val in (1, 2) and res.info.status_polish != 1 and self.tight:
+            # polishing (the active-set solve that makes a coarse ADMM solution exact) did
+            # not succeed: the same problem to the tight tolerance
+            self.solver.update_settings(**self.tight)
+            res = self.solver.solve(raise_error=False)
+            self.solver.update_settings(**self.coarse)
+            self.tight_solves += 1
         if res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x)):
             x, obj = res.x, res.info.obj_val
         else:
