@@ -2,6 +2,7 @@
 
     python benchmarks/mpc_sweep.py --robot trunk                     # ~20 min on 1 core
     python benchmarks/mpc_sweep.py --robot trunk --family obstacles
+    python benchmarks/mpc_sweep.py --robot trunk --family planar    # the input cost's check
     python benchmarks/mpc_sweep.py --robot short_arm --n-jobs 2
 
 Protocol (the same for every robot and every model variant, so no variant is favoured):
@@ -63,6 +64,8 @@ GRID = {
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
            "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=1)}
 OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5])
+# planar training tracks (x-y scored, z free): the chosen point with either input cost
+PLANAR_GRID = dict(Ru=[1e-4, 1e-5], input_cost=["total", "static"])
 VARIANTS = ("adiabatic", "first", "zeroth")
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run
 
@@ -91,14 +94,24 @@ class BowlWithObstacles(SphericalRandom):
         return self._spheres
 
 
+@dataclass(frozen=True)
+class PlanarBowl(SphericalRandom):
+    """A training bowl track scored in x and y only (the planar family: z left free)."""
+
+    name = "planar_bowl"
+    scored_axes = (0, 1)
+
+
 def sweep_tasks(robot: str, family: str, seeds) -> list:
+    if family == "planar":
+        return [PlanarBowl(s, **TASK_KW["trunk"]) for s in seeds]
     if family == "obstacles":   # at the speed of the constrained family (Pacman's 21.8 mm/s)
         return [BowlWithObstacles(s, speed=21.8, **TASK_KW["trunk"]) for s in seeds]
     return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
 
 
 def _episode(robot, family, variant, setting, task):
-    row = closed_loop(robot, family)
+    row = closed_loop(robot, "free" if family == "planar" else family)
     model = load_pretrained(row.recipe, variant, row.interpolation)
     mpc = ASSMMPC(model, row.settings, **setting)
     r = run_episode(mpc, ENV[robot], seed=0, options={"task": task})
@@ -135,13 +148,13 @@ def score(rows: list[dict], keys: list[str]) -> list[tuple]:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", choices=sorted(ENV), required=True)
-    ap.add_argument("--family", choices=("free", "obstacles"), default="free")
+    ap.add_argument("--family", choices=("free", "obstacles", "planar"), default="free")
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
     ap.add_argument("--n-jobs", type=int, default=1)
     args = ap.parse_args(argv)
-    if args.family == "obstacles" and args.robot != "trunk":
-        ap.error("the obstacles family exists for the trunk only")
-    grid = OBSTACLE_GRID if args.family == "obstacles" else GRID[args.robot]
+    if args.family != "free" and args.robot != "trunk":
+        ap.error(f"the {args.family} family exists for the trunk only")
+    grid = {"obstacles": OBSTACLE_GRID, "planar": PLANAR_GRID}.get(args.family, GRID[args.robot])
     keys = list(grid)
     settings = [dict(zip(keys, vals)) for vals in itertools.product(*grid.values())]
     tasks = sweep_tasks(args.robot, args.family, args.seeds)
