@@ -10,33 +10,71 @@ Build (:func:`build`):
    rest state); POD basis U = its ``n_modes`` leading left singular vectors. Positions
    and velocities share U (Tonkens' V = I_2 (x) U), so the reduced state is
    r = (U^T (x - x_ref), U^T v), d = 2 ``n_modes`` (the paper's 28 = 2 x 14).
-3. Linearisation points: start at the first state; roll the reduced TPWL model (the
-   points so far, nearest point) along each training run from its start; where the
-   pointwise relative error of the reduced positions or velocities,
+3. Linearisation points, by the roll-out rule: start at the first state; roll the reduced
+   TPWL model (the points so far, nearest point) along each training run from its start;
+   where the pointwise relative error of the reduced positions or velocities,
    ||r_hat - r|| / max(||r||, floor), passes ``threshold`` (10%) at the end of a step,
    add a point at the true state that step starts from and restart the roll-out there
-   (the paper's criterion; Tonkens used velocity errors against an absolute 200). ``floor`` = ``floor_share`` of the largest
-   norm over the training data keeps the error relative away from rest.
-4. Local models at each point (x_i, v_i, u_i), Galerkin-projected on U, from the FE mass
-   M, damping C, consistent tangent stiffness K (with the cables' stiffness at u_i) and
+   (the paper's criterion; Tonkens used velocity errors against an absolute 200).
+   ``floor`` = ``floor_share`` of the largest norm over the training data keeps the error
+   relative away from rest.
+4. Refinement by the one-step error: the roll-out rule checks each step against the
+   points that existed when the roll-out passed it, and against the last point added,
+   while the model serves a step by the nearest point among all of them (a point added
+   later, nearer in position but with another velocity and input, can take a step over).
+   So, with the finished set and its own blending, take one step from every true state
+   of the training runs; add a point at the start state of each step whose relative
+   error (as in 3) passes ``threshold``; repeat until no step does (at most
+   ``max_refine`` passes, 20). A step that starts at a point is served by that point,
+   whose model reproduces the simulator's step there (see 5: within 2% on the trunk),
+   so the passes end with every one-step error below the threshold (``info``
+   ``refine_unfixable`` counts the failing steps that start at a point: 0). ``info`` keeps the points of the roll-out rule
+   (``n_rollout_points``) and those each pass added (``refine_added``).
+5. Local models at each point (x_i, v_i, u_i), Galerkin-projected on U, from the FE mass
+   M, damping C, consistent tangent stiffness K (with the cables' stiffness at u_i),
    input matrix B (``Trunk.mass_matrix``, ``damping_matrix``, ``tangent_stiffness``,
-   ``input_matrix``) and the total force F(x_i, u_i)::
+   ``input_matrix``) and the stiffness K_step of the simulator's implicit step
+   (``warped_stiffness``)::
 
        q_r' = v_r
-       M_r v_r' = U^T F_i - K_r (q_r - q_r,i) + B_r (u - u_i) - C_r v_r,
+       M_r v_r' = M_r f_i - K_r (q_r - q_r,i) + B_r (u - u_i) - C_r v_r,
 
-   M_r = U^T M U, K_r = U^T K U, C_r = U^T C U, B_r = U^T B. The output map is the
-   tip of the full state, z = S (x_ref + U q_r) - z_rest (exact, linear).
+   M_r = U^T M U, K_r = U^T K U, C_r = U^T C U - dt (K_r - U^T K_step U), B_r = U^T B.
+   The output map is the tip of the full state, z = S_tip (x_ref + U q_r) - z_rest
+   (exact, linear).
 
-   The damping is C - dt (K - K_w), so that each local model's backward-Euler step at the
-   control period is the linearisation of the simulator's own step (a linearised implicit
+   The damping C - dt (K - K_step) makes each local model's backward-Euler step at the
+   control period the linearisation of the simulator's own step (a linearised implicit
    Euler whose implicit part has the warped K_w, not K); with C alone the one-step
    velocity error is about 4% even at the linearisation point's neighbours.
 
+   The constant term f_i makes the local model's step from its own point the
+   simulator's step from (x_i, v_i, u_i), projected on U: v_r* = U^T S^-1 (M v_i + dt
+   F_i), S = M + dt C + dt^2 K_step, solved on the full FE system once per point
+   (:func:`_local_model`). The Galerkin constant M_r^-1 U^T F_i would instead give
+   (U^T S U)^-1 U^T (M v_i + dt F_i): the trunk's step is nearly quasi-static (dt^2
+   K_step dominates S), the Galerkin solve misses the stiff out-of-basis part of it, and
+   the Galerkin models' one-step velocity error at their own linearisation points
+   reached 35% (median 5%; the roll-out rule then added a point at nearly every other
+   step, 491 in all), which no choice of points or blending removes. With f_i the error
+   there is under 2% (median 0.6%). Replacing the Jacobians too by the projection of the
+   full step (U^T S^-1 M U, ...) is no better at the neighbours and left 48 of 371 local
+   models unstable (spectral radius up to 3.5); the Galerkin Jacobians keep every one
+   stable (at most 0.979 on the shipped set).
+
 Blending: nearest point (Tonkens' default), by the distance of the reduced positions
-||q_r - q_r,i|| (their distance weights q 1, v 0). Roll-outs use backward Euler at dt,
-the discretisation of the MPC core, which plans with the nearest point's model at each
-node of its reference (:class:`TPWLModel` is a ``PlanningModel``).
+||q_r - q_r,i|| (their distance weights q 1, v 0). Measured on the trunk with the
+roll-out rule's points alone (327): the best point of the set for each training step
+has a one-step error under 10% everywhere (at most 9.5%), but the nearest in positions
+passes 10% on 43 of the 1000 steps (max 68%); adding the velocities to the distance
+(weights 0.01, 0.03, 0.1 s) makes that 36, 35, 53 steps with a max of 55% or more, so
+the blending stays as it is and the refinement points close the gap (with them in the
+set, those weights make 1, 10, 22 steps fail again). The floor is not the cause
+either: with 2% or 10% of the largest norms instead of 5% the same points fail on 46 or
+41 steps, and the steps that end near rest (velocity under its floor) are within 9%.
+Roll-outs use backward Euler at dt, the discretisation of the MPC core, which plans
+with the nearest point's model at each node of its reference (:class:`TPWLModel` is a
+``PlanningModel``).
 
 Command line (``assm-tpwl``)::
 
@@ -61,7 +99,7 @@ KIND = "tpwl_model"
 VERSION = 1
 MODELS = Path(__file__).parent / "models"
 DEFAULTS = dict(n_runs=5, t_run=2.0, u_max=250.0, knot_dt=0.3, n_modes=14, threshold=0.1,
-                floor_share=0.05, seed=0)
+                floor_share=0.05, seed=0, max_refine=20)
 
 
 def _dense(a) -> np.ndarray:
@@ -319,34 +357,55 @@ def _relative_error(pred, true, n: int, floors) -> np.ndarray:
 
 
 def _local_model(fe, U, x_ref, u, h: float):
-    """(r_i, A, B, c) of the Galerkin-projected linearisation at fe's current state.
+    """(r_i, A, B, c) of the local model at fe's current state (x_i, v_i) and tensions u.
 
-    The damping is C - h (K - K_step): with it the backward-Euler step of the local model
-    at h = dt is the linearisation of the simulator's own step, whose implicit part uses
-    K_step (K_w for the trunk) where backward Euler of the continuous model has K.
+    Galerkin-projected Jacobians, with the damping C - h (K - K_step) (so that the
+    backward-Euler step at h = dt linearises the simulator's step, whose implicit part
+    uses K_step, K_w for the trunk, where backward Euler of the continuous model has K),
+    and the constant term f_i set so that the step from the point itself is the
+    simulator's step projected on U::
+
+        q_r' = v_r
+        v_r' = -K' (q_r - q_r,i) - C' v_r + B' (u - u_i) + f_i,
+        K' = M_r^-1 K_r, C' = M_r^-1 C_r, B' = M_r^-1 B_r,
+        (I + h C' + h^2 K') v_r* = v_r,i + h f_i,  v_r* = U^T S^-1 (M v_i + h F(x_i, u_i)),
+
+    S = M + h C + h^2 K_step (the simulator's step is v_+ = S^-1 (M v + h F(x, u))).
+    The Galerkin constant f_i = M_r^-1 U^T F_i would give v_r* = (U^T S U)^-1 U^T (...)
+    instead, which misses the stiff out-of-basis part of the solve: on the trunk its
+    one-step velocity error at the point itself reaches 35%.
     """
+    from scipy import sparse
+    from scipy.sparse.linalg import splu
+
     M, C, K, Ks, Bm, F = fe.matrices(u)
     n = U.shape[1]
-    KU = K @ U
-    Mr, Kr = U.T @ (M @ U), U.T @ KU
+    Bm = _dense(Bm)
+    Mr, Kr = U.T @ (M @ U), U.T @ (K @ U)
     Cr = U.T @ (C @ U) - h * (Kr - U.T @ (Ks @ U))
-    Br, fr = U.T @ _dense(Bm), U.T @ np.asarray(F, float)
-    qi = (fe.positions() - x_ref) @ U
-    ri = np.concatenate([qi, fe.velocities() @ U])
     Minv = np.linalg.inv(Mr)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kr, -Minv @ Cr]])
-    B = np.concatenate([np.zeros((n, Br.shape[1])), Minv @ Br])
-    c = np.concatenate([np.zeros(n), Minv @ (fr + Kr @ qi - Br @ u)])
-    return ri, A, B, c
+    Kp, Cp, Bp = Minv @ Kr, Minv @ Cr, Minv @ (U.T @ Bm)
+    x, v = fe.positions(), fe.velocities()
+    qi, vi = (x - x_ref) @ U, v @ U
+    S = sparse.csc_matrix(M) + h * sparse.csc_matrix(C) + h * h * sparse.csc_matrix(Ks)
+    v_next = U.T @ splu(S).solve(M @ v + h * np.asarray(F, float))
+    f = ((np.eye(n) + h * Cp + h * h * Kp) @ v_next - vi) / h
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Kp, -Cp]])
+    B = np.concatenate([np.zeros((n, Bm.shape[1])), Bp])
+    c = np.concatenate([np.zeros(n), f + Kp @ qi - Bp @ np.asarray(u, float)])
+    return np.concatenate([qi, vi]), A, B, c
 
 
 def build(fe=None, n_runs: int = 5, t_run: float = 2.0, u_max: float = 250.0,
           knot_dt: float = 0.3, n_modes: int = 14, threshold: float = 0.1,
-          floor_share: float = 0.05, seed: int = 0, inputs=None, progress: bool = True) -> TPWLModel:
+          floor_share: float = 0.05, seed: int = 0, max_refine: int = 20, inputs=None,
+          progress: bool = True) -> TPWLModel:
     """Build a TPWL set on an FE system (default: a new Trunk), see the module docstring.
 
     ``inputs``: a list of (T, n_u) training input sequences replacing the Latin-hypercube
-    ones. Simulates each run twice (snapshots for the POD, then the point selection).
+    ones. Simulates each run twice (snapshots for the POD, then the roll-out rule), and
+    again up to its last failing step in each refinement pass. ``max_refine``: the cap on
+    the refinement passes (0: the roll-out rule alone).
     """
     from tqdm.auto import tqdm
 
@@ -387,28 +446,37 @@ def build(fe=None, n_runs: int = 5, t_run: float = 2.0, u_max: float = 250.0,
                                      np.linalg.norm(allr[:, n_modes:], axis=1).max()])
     floors = np.maximum(floors, 1e-12)
     # pass 2: linearisation points along the runs
-    pts = []
-    model = None
-
-    def add(u):
-        nonlocal model
-        pts.append((*_local_model(fe, U, x_ref, u, fe.dt), np.asarray(u, float)))
-        ri, A, B, c, ui = (np.array(a) for a in zip(*pts))
-        model = TPWLModel(fe.name, fe.dt, U, x_ref, ri, ui, A, B, c, H, g,
-                          np.zeros((0, 1, 2 * n_modes)), np.zeros((0, 0, fe.n_u)))
-
     H = np.zeros((fe.n_w, 2 * n_modes))
     H[:, :n_modes] = U[fe.tip_rows]
     g = x_ref[fe.tip_rows] - fe.z_offset
-    for u, Rrun in zip(inputs, R):
+    pts, steps, where = [], [], set()          # local models, their steps, (run, k) of each
+    model = None
+
+    def add(u, at):
+        pts.append((*_local_model(fe, U, x_ref, u, fe.dt), np.asarray(u, float)))
+        A = pts[-1][1]
+        Ad = np.linalg.inv(np.eye(2 * n_modes) - fe.dt * A)    # as TPWLModel.discrete
+        steps.append((Ad, fe.dt * Ad @ pts[-1][2], fe.dt * Ad @ pts[-1][3]))
+        where.add(at)
+
+    def assemble():
+        ri, A, B, c, ui = (np.array(a) for a in zip(*pts))
+        m = TPWLModel(fe.name, fe.dt, U, x_ref, ri, ui, A, B, c, H, g,
+                      np.zeros((0, 1, 2 * n_modes)), np.zeros((0, 0, fe.n_u)))
+        m.__dict__["_steps"] = {fe.dt: tuple(np.array(a) for a in zip(*steps))}
+        return m
+
+    for j, (u, Rrun) in enumerate(zip(inputs, R)):
         fe.reset()
         if not pts:
-            add(u[0])
+            add(u[0], (j, 0))
+            model = assemble()
         r_hat, fresh = Rrun[0].copy(), True
         for k, uk in enumerate(u):
             r_next = model.step(r_hat, uk)[0]
             if not fresh and _relative_error(r_next, Rrun[k + 1], n_modes, floors) > threshold:
-                add(uk)                       # at the state the failing step starts from
+                add(uk, (j, k))               # at the state the failing step starts from
+                model = assemble()
                 r_hat = Rrun[k].copy()
                 r_next = model.step(r_hat, uk)[0]
             fresh = False
@@ -416,13 +484,37 @@ def build(fe=None, n_runs: int = 5, t_run: float = 2.0, u_max: float = 250.0,
             bar.update(1)
             r_hat = r_next
     bar.close()
+    n_rollout = len(pts)
+    # pass 3: refinement by the one-step error, with the blending the model uses
+    R32 = [r.astype(np.float32).astype(float) for r in R]     # as stored in the file
+    added, unfixable = [], 0
+    for _ in range(max_refine):
+        bad = []
+        for j, (u, Rrun) in enumerate(zip(inputs, R32)):
+            e = _relative_error(model.step(Rrun[:-1], u), Rrun[1:], n_modes, floors)
+            bad += [(j, int(k)) for k in np.flatnonzero(e > threshold)]
+        unfixable = sum(b in where for b in bad)
+        bad = [b for b in bad if b not in where]
+        if not bad:
+            break
+        added.append(len(bad))
+        for j in sorted({b[0] for b in bad}):
+            ks = sorted(k for jj, k in bad if jj == j)
+            fe.reset()
+            for k in range(ks[-1] + 1):
+                if k in ks:
+                    add(inputs[j][k], (j, k))
+                fe.step(inputs[j][k])
+        model = assemble()
     model.train_r = np.array(R, dtype=np.float32)
     model.train_u = np.array(inputs, dtype=np.float32)
     model.fingerprint = getattr(fe, "fingerprint", "")
     model.settings = dict(n_runs=len(inputs), t_run=float(total / len(inputs) * fe.dt),
                           u_max=u_max, knot_dt=knot_dt, n_modes=n_modes, threshold=threshold,
-                          floor_share=floor_share, seed=seed, blending="nearest")
-    model.info = dict(n_points=len(pts), dim=2 * n_modes, pod_energy=energy,
+                          floor_share=floor_share, seed=seed, blending="nearest",
+                          max_refine=max_refine, local_model="galerkin, exact constant")
+    model.info = dict(n_points=len(pts), n_rollout_points=n_rollout, refine_added=added,
+                      refine_unfixable=unfixable, dim=2 * n_modes, pod_energy=energy,
                       pod_energy_2x=float(np.sum(S[:2 * n_modes] ** 2) / np.sum(S ** 2)),
                       floors=floors.tolist(), n_snapshots=int(len(allr)),
                       build_s=round(time.perf_counter() - t0, 1))
@@ -457,7 +549,8 @@ def main(argv=None) -> int:
     """Entry point of ``assm-tpwl``: build the trunk's TPWL model set and write it."""
     ap = argparse.ArgumentParser(prog="assm-tpwl", description="Build the trunk's TPWL reduced "
                                  "model set (Latin-hypercube training runs, POD basis, "
-                                 "linearisation points by the 10%% roll-out error) and write it.")
+                                 "linearisation points by the 10%% roll-out error, refined "
+                                 "by the 10%% one-step error) and write it.")
     ap.add_argument("-o", "--out", default=str(MODELS / "trunk_tpwl.npz"), help="model file")
     ap.add_argument("--runs", type=int, default=DEFAULTS["n_runs"], help="training runs")
     ap.add_argument("--t-run", type=float, default=DEFAULTS["t_run"], help="run length [s]")
@@ -470,13 +563,15 @@ def main(argv=None) -> int:
                     help="relative roll-out error that adds a point")
     ap.add_argument("--floor-share", type=float, default=DEFAULTS["floor_share"],
                     help="error denominator floor, share of the largest training norm")
+    ap.add_argument("--max-refine", type=int, default=DEFAULTS["max_refine"],
+                    help="refinement passes by the one-step error (0: the roll-out rule only)")
     ap.add_argument("--seed", type=int, default=DEFAULTS["seed"])
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)
     try:
         m = build(n_runs=a.runs, t_run=a.t_run, u_max=a.u_max, knot_dt=a.knot_dt,
                   n_modes=a.modes, threshold=a.threshold, floor_share=a.floor_share,
-                  seed=a.seed, progress=not a.quiet)
+                  seed=a.seed, max_refine=a.max_refine, progress=not a.quiet)
     except ValueError as e:
         print(f"assm-tpwl: {e}", file=sys.stderr)
         return 2
@@ -484,8 +579,11 @@ def main(argv=None) -> int:
     i = m.info
     print(f"TPWL: {i['n_points']} local models of dimension {i['dim']} ({m.n_modes} POD modes, "
           f"energy kept {100 * i['pod_energy']:.4f}%) from {i['n_snapshots']} snapshots")
-    print(f"max one-step error on the training runs {100 * i['one_step_error_max']:.2f}% "
-          f"(threshold {100 * a.threshold:g}%); build {i['build_s']:.1f} s")
+    print(f"points: {i['n_rollout_points']} by the roll-out rule, then {i['refine_added']} "
+          f"added by the refinement passes")
+    print(f"one-step error on the training runs: max {100 * i['one_step_error_max']:.2f}%, "
+          f"median {100 * i['one_step_error_median']:.2f}% (threshold {100 * a.threshold:g}%); "
+          f"build {i['build_s']:.1f} s")
     print(f"wrote {a.out} (hash {h[:12]})")
     return 0
 

@@ -140,7 +140,7 @@ ENTRIES: dict[str, Entry] = {e.name: e for e in [
           family="linear", models=_koopman_file),
     Entry("koopman-mpc", lambda env_id: koopman_mpc(env_id, preset="tuned"), TRACKS,
           budget=_PROBING, family="linear", models=_koopman_file),
-    # ~1 s a step with obstacles (a 491-point set on a stiff model): not in --quick
+    # ~1 s a step with obstacles (a 379-point set on a stiff model): not in --quick
     Entry("tpwl", lambda env_id: tpwl_mpc(env_id, preset="tuned"), TRUNK, privileged=True,
           budget="5 Latin-hypercube FE runs", family="linear",
           models=lambda env_id: [TPWL_MODELS / "trunk_tpwl.npz"], quick=False),

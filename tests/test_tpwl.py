@@ -99,6 +99,25 @@ def test_nonlinear_fe_system_gets_points_and_small_one_step_errors():
     assert np.array_equal(again.A, m.A) and np.array_equal(again.r_pts, m.r_pts)
 
 
+def test_refinement_drives_the_one_step_error_below_the_threshold():
+    fe = Chain(n=6, k3=4e4)                          # 3 of 6 modes: a truncated basis
+    kw = dict(n_runs=3, t_run=1.5, u_max=40.0, knot_dt=0.15, n_modes=3, progress=False)
+    rough = tpwl.build(fe, max_refine=0, **kw)
+    assert rough.one_step_errors().max() > rough.settings["threshold"]
+    m = tpwl.build(fe, **kw)
+    errs = m.one_step_errors()
+    assert errs.max() < m.settings["threshold"]
+    assert m.info["refine_added"] and m.info["refine_unfixable"] == 0
+    assert m.n_points == rough.n_points + sum(m.info["refine_added"])
+    # a local model's step from its own point is the (projected) FE step, basis truncated
+    floors = np.asarray(m.info["floors"])
+    R, U = m.train_r[0].astype(float), m.train_u[0].astype(float)
+    on = [k for k in range(len(U)) if np.abs(m.r_pts - R[k]).max(axis=1).min() < 1e-5]
+    assert len(on) > 3
+    e_on = tpwl._relative_error(m.step(R[on], U[on]), R[np.array(on) + 1], 3, floors)
+    assert e_on.max() < 1e-3
+
+
 def test_model_set_round_trips_through_its_file(tmp_path):
     m = tpwl.build(Chain(n=3, k3=2e4), n_runs=2, t_run=0.5, u_max=40.0, knot_dt=0.1,
                    n_modes=2, progress=False)
@@ -130,11 +149,12 @@ def test_shipped_trunk_set():
     errs = m.one_step_errors()
     assert np.isfinite(errs).all()
     assert m.info["one_step_error_max"] == pytest.approx(errs.max(), rel=1e-5)
-    # measured: median 4.6%, 90th percentile 11%, max 57% (the nearest point in reduced
-    # positions is not always the one the roll-out used; the trunk's forces are strongly
-    # nonlinear over sub-millimetre motions, so 491 points for 10 s of training)
-    assert np.median(errs) < s["threshold"]
-    assert m.n_points == m.info["n_points"] > 52
+    # the acceptance check: every one-step error on the training runs, with the model's
+    # own nearest-point blending, is below the threshold (the refinement passes)
+    assert errs.max() < s["threshold"]
+    assert np.median(errs) < 0.3 * s["threshold"]
+    assert m.info["refine_unfixable"] == 0
+    assert m.n_points == m.info["n_points"] > m.info["n_rollout_points"] > 52
 
 
 def test_tpwl_mpc_runs_the_start_of_a_trunk_track():
