@@ -1,7 +1,7 @@
 """The aSSM MPC against its zeroth order on tracks drawn here on the trunk's bowl.
 
     python benchmarks/assm_vs_zeroth_bowl.py                 # 12 episodes, ~10 min on 1 core
-    python benchmarks/assm_vs_zeroth_bowl.py --input-cost total static   # the table's row, each cost
+    python benchmarks/assm_vs_zeroth_bowl.py --input-cost total target   # the paper's cost and the table's
 
 Tracks (none of the seven evaluation tracks; no setting is chosen on them): circles and
 five-petal stars (r = r0 (1 + 0.25 cos 5 th)) of radius r0 = 15, 25, 35 mm, one 10 s

@@ -1,22 +1,30 @@
 """The recorded sweep that chooses the MPC's "tuned" settings, on training tasks only.
 
-    python benchmarks/mpc_sweep.py --robot trunk                     # ~20 min on 1 core
+    python benchmarks/mpc_sweep.py --robot trunk                     # ~5 min on 2 cores
     python benchmarks/mpc_sweep.py --robot trunk --family obstacles
-    python benchmarks/mpc_sweep.py --robot trunk --family planar    # the input cost's check
+    python benchmarks/mpc_sweep.py --robot trunk --family planar     # the planar row's cost
+    python benchmarks/mpc_sweep.py --robot trunk --family above      # a check: out of reach
     python benchmarks/mpc_sweep.py --robot short_arm --n-jobs 2
 
 Protocol (the same for every robot and every model variant, so no variant is favoured):
 the tasks are seeds of the robot's random-target task (``*-Random-v0``'s generator,
-seeds 101, 102, ...; for the obstacles family the same bowl tracks at the constrained
-family's speed, 21.8 mm/s, with five spheres cut into them as the Pacman-with-obstacles
-recipe places them), never the seven evaluation tracks. Every setting of the grid runs every aSSM variant (adiabatic, first,
-zeroth order) on every seed; a variant's score of a setting is its median ISE over the
-seeds divided by its best median ISE over the grid; a setting's score is the geometric
-mean over the variants (obstacles family: a seed with a violation deeper than 0.05 mm
-counts as failed, and the share of failed runs is compared first). The setting with the
-lowest score among those with the paper's total-input cost is chosen (the "static" cost is
-swept beside it for the record: see docs/mpc.md), one per (robot, family), and written into
-controllers/mpc/settings.py by hand (its TABLE cites this sweep). Results go to
+seeds 101, 102, ...), never the seven evaluation tracks; for the trunk's other families
+the same bowl tracks changed as the family asks: "obstacles" at the constrained family's
+speed (21.8 mm/s) with five spheres cut into them as the Pacman-with-obstacles recipe
+places them; "planar" scored in x-y with the target in the plane z = 0 (below the bowl
+off centre, as a planar track has it); "above" lifted 10 mm out of the static bowl.
+Every setting of the grid runs every aSSM variant (adiabatic, first, zeroth order) on
+every seed; a variant's score of a setting is its median ISE over the seeds divided by
+its best median ISE over the grid; a setting's score is the geometric mean over the
+variants (a diverged run counts as an infinite ISE; obstacles family: a seed with a
+violation deeper than 0.05 mm counts as failed, and the share of failed runs is compared
+first). The setting with the lowest score is chosen among those whose input cost has a
+centre that does not follow the state ("total", the paper's ||u||, or "target", the
+deviation from the model's static input at each target; "static", the deviation from
+the static input of the current state, is swept for the record: see docs/mpc.md), one
+per (robot, family), and written into controllers/mpc/settings.py by hand (its TABLE
+cites this sweep). The planar and above families keep the free row's horizon and Ru and
+sweep the input cost only; "above" is a check with no row of its own. Results go to
 ``benchmarks/results/mpc_sweep_<robot>_<family>.csv``; the last lines are the chosen
 settings as name=value.
 """
@@ -53,20 +61,26 @@ TASK = {"double_pendulum": "pendulum_random", "trunk": "trunk_random",
 # zeroth order, whose static input is the origin's), Qz fixed at the paper's (only Qz / Ru
 # matters for a given horizon); obstacles: the margin [workspace units]
 GRID = {
-    "double_pendulum": dict(horizon=[5, 10], Ru=[1e-1, 1e-2, 1e-3]),
-    "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=["total", "static"]),
-    "short_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6, 1e-7], input_cost=["total", "static"]),
+    "double_pendulum": dict(horizon=[5, 10], Ru=[1e-1, 1e-2, 1e-3],
+                            input_cost=["total", "static", "target"]),
+    "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6],
+                  input_cost=["total", "static", "target"]),
+    "short_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6, 1e-7],
+                      input_cost=["total", "static", "target"]),
     # the long arm's episodes are the slowest: the paper's 0.1 s horizon only
-    "long_arm": dict(horizon=[5], Ru=[1e-5, 1e-6, 1e-7], input_cost=["total", "static"]),
+    "long_arm": dict(horizon=[5], Ru=[1e-5, 1e-6, 1e-7], input_cost=["total", "static", "target"]),
 }
 # the random-target generator with fewer Perlin cells over a proportionally shorter
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
            "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=1)}
-OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5])
-# planar training tracks (x-y scored, z free): the chosen point with either input cost
-PLANAR_GRID = dict(Ru=[1e-4, 1e-5], input_cost=["total", "static"])
+OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5], input_cost=["total", "static", "target"])
+# the check families (planar: x-y scored, the plane z = 0 below the bowl, as a planar
+# track has it; above: the bowl lifted out of reach): the chosen point with each cost
+CHECK_GRID = dict(input_cost=["total", "static", "target"])
+LIFT = 10.0          # [mm] the above family's height over the bowl (reached in the first 2 s)
 VARIANTS = ("adiabatic", "first", "zeroth")
+STATELESS = ("total", "target")   # input costs whose centre does not follow the state
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run
 
 
@@ -96,22 +110,43 @@ class BowlWithObstacles(SphericalRandom):
 
 @dataclass(frozen=True)
 class PlanarBowl(SphericalRandom):
-    """A training bowl track scored in x and y only (the planar family: z left free)."""
+    """A training track in the plane z = 0, scored in x and y only (the planar family: the
+    bowl track's x-y path; z is left free, and z = 0 is below the static bowl off centre)."""
 
     name = "planar_bowl"
     scored_axes = (0, 1)
+
+    def _gamma(self, t):
+        g = super()._gamma(t)
+        g[..., 2] = 0.0
+        return g
+
+
+@dataclass(frozen=True)
+class AboveBowl(SphericalRandom):
+    """A training bowl track lifted by LIFT mm out of the static bowl (the above family:
+    heights a static state does not reach), the lift ramped in over the first 2 s."""
+
+    name = "above_bowl"
+
+    def _gamma(self, t):
+        g = super()._gamma(t)
+        g[..., 2] += LIFT * np.minimum(np.asarray(t, float) / 2.0, 1.0)
+        return g
 
 
 def sweep_tasks(robot: str, family: str, seeds) -> list:
     if family == "planar":
         return [PlanarBowl(s, **TASK_KW["trunk"]) for s in seeds]
+    if family == "above":
+        return [AboveBowl(s, **TASK_KW["trunk"]) for s in seeds]
     if family == "obstacles":   # at the speed of the constrained family (Pacman's 21.8 mm/s)
         return [BowlWithObstacles(s, speed=21.8, **TASK_KW["trunk"]) for s in seeds]
     return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
 
 
 def _episode(robot, family, variant, setting, task):
-    row = closed_loop(robot, "free" if family == "planar" else family)
+    row = closed_loop(robot, "obstacles" if family == "obstacles" else "free")
     model = load_pretrained(row.recipe, variant, row.interpolation)
     mpc = ASSMMPC(model, row.settings, **setting)
     r = run_episode(mpc, ENV[robot], seed=0, options={"task": task})
@@ -140,7 +175,9 @@ def score(rows: list[dict], keys: list[str]) -> list[tuple]:
     for s in settings:
         vs = [v for v in best if (s, v) in med]
         failed = float(np.mean([med[s, v][1] for v in vs]))
-        g = float(np.exp(np.mean([np.log(med[s, v][0] / best[v]) for v in vs])))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            g = float(np.exp(np.mean([np.log(med[s, v][0] / best[v]) for v in vs])))
+        g = g if np.isfinite(g) else math.inf       # a variant diverged on most seeds
         out.append((s, failed, g))
     return sorted(out, key=lambda x: (x[1], x[2]))
 
@@ -148,13 +185,14 @@ def score(rows: list[dict], keys: list[str]) -> list[tuple]:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robot", choices=sorted(ENV), required=True)
-    ap.add_argument("--family", choices=("free", "obstacles", "planar"), default="free")
+    ap.add_argument("--family", choices=("free", "obstacles", "planar", "above"), default="free")
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
     ap.add_argument("--n-jobs", type=int, default=1)
     args = ap.parse_args(argv)
     if args.family != "free" and args.robot != "trunk":
         ap.error(f"the {args.family} family exists for the trunk only")
-    grid = {"obstacles": OBSTACLE_GRID, "planar": PLANAR_GRID}.get(args.family, GRID[args.robot])
+    grid = {"obstacles": OBSTACLE_GRID, "planar": CHECK_GRID, "above": CHECK_GRID}.get(
+        args.family, GRID[args.robot])
     keys = list(grid)
     settings = [dict(zip(keys, vals)) for vals in itertools.product(*grid.values())]
     tasks = sweep_tasks(args.robot, args.family, args.seeds)
@@ -179,11 +217,12 @@ def main(argv=None) -> None:
             meds.append(f"{np.median(ise):.4g}")
         print(" | ".join([str(x) for x in s] + meds + [f"{failed:.2f}", f"{g:.3f}"]))
     print(f"wrote {out}")
-    # the "tuned" preset keeps the paper's total-input cost: "static" leaves the input
-    # directions the tracking cost does not see (redundant inputs, unscored axes,
-    # unreachable targets) unpenalised, and drifts there (docs/mpc.md)
+    # "static" is swept for the record only: its centre, the static input of the state
+    # the robot is in, follows the state, so input directions the tracking cost does not
+    # see (redundant inputs, unscored axes, unreachable targets) drift (docs/mpc.md);
+    # "total" and "target" have centres that do not depend on the state
     chosen = next(s for s, _, _ in ranked
-                  if "input_cost" not in keys or s[keys.index("input_cost")] == "total")
+                  if "input_cost" not in keys or s[keys.index("input_cost")] in STATELESS)
     for k, v in zip(keys, chosen):
         print(f"chosen_{k}={v}")
 

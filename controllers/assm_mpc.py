@@ -18,8 +18,8 @@ class SSMPlanningModel:
     """A fitted :class:`~controllers.ssm.models.SSMModel` seen by the MPC core.
 
     ``static_inputs`` is the model's learned static map at the targets (the zeroth order:
-    its one static input everywhere); it exists only for a model gridded over the
-    static tip (``grid="tip"``).
+    its one static input everywhere, whatever its grid); for the other variants it exists
+    only for a model gridded over the static tip (``grid="tip"``).
     """
 
     privileged = False
@@ -57,10 +57,10 @@ class SSMPlanningModel:
 
     def static_inputs(self, z):
         m = self.ssm
+        if isinstance(m, ZerothOrderSSM):      # one static point: its input everywhere
+            return np.tile(m.u_s0_, (len(z), 1))
         if m.grid != "tip":
             return None
-        if isinstance(m, ZerothOrderSSM):
-            return np.tile(m.u_s0_, (len(z), 1))
         return np.asarray(m.coefficients(z)["u_s"], float)
 
 

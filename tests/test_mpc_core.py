@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 import assm_gym  # noqa: F401
-from assm_gym.tasks import Figure8, PerlinBox
+from assm_gym.metrics import ise
+from assm_gym.tasks import Figure8, PerlinBox, Task, make_task
 from controllers import load_pretrained, run_episode
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel, pretrained_mpc
 from controllers.base import EpisodeSpec
-from controllers.mpc import MPC, MPCSettings, closed_loop
+from controllers.mpc import MPC, MPCSettings, closed_loop, task_family
 from controllers.mpc.qp import DirectQP
 
 PENDULUM = "assm_gym/DoublePendulum-Track-v0"
@@ -77,6 +78,11 @@ def test_settings_group_and_flat_names():
     # the table: the obstacles family falls back to free where a robot has no such row
     assert closed_loop("short_arm", "obstacles") is closed_loop("short_arm", "free")
     assert closed_loop("trunk", "obstacles").settings.cost.horizon == 5
+    # families follow from the task: obstacles, else a subset of scored axes, else free
+    assert task_family(Figure8()) == "planar" and closed_loop("trunk", "planar").recipe == "trunk_5d"
+    assert task_family(make_task("pacman_obstacles", 0)) == "obstacles"
+    assert task_family(make_task("trunk_random", 0)) == "free"
+    assert closed_loop("long_arm", "planar") is closed_loop("long_arm", "free")
     with pytest.raises(KeyError, match="known"):
         closed_loop("octopus")
 
@@ -120,3 +126,29 @@ def test_the_figure8_is_scored_and_planned_in_x_y():
     assert m["ise"] == 0.0 and m["tube_fraction"] == 1.0
     full = tracking_metrics(t, lifted, g, _Figure8AllAxes(), 2.0, 1.0)
     assert full["ise"] == pytest.approx(49.0 * task.duration)
+
+
+@dataclass(frozen=True)
+class _BowlCircle(Task):
+    """A 30 mm circle on the trunk's bowl (sphere of radius 50 mm), one turn in 6 s [mm]."""
+
+    name, robot, units = "bowl_circle", "trunk", "mm"
+    duration: float = 4.0
+
+    def _gamma(self, t):
+        th = 2 * np.pi * t / 6.0
+        x, y = 30.0 * np.cos(th), 30.0 * np.sin(th)
+        return np.stack([x, y, 50.0 - np.sqrt(2500.0 - x ** 2 - y ** 2)], axis=-1)
+
+
+def test_assm_beats_its_zeroth_order_on_the_bowl():
+    """Off centre the aSSM's static map (input_cost "target", the tuned trunk row) holds
+    the tip where the zeroth order's origin model cannot (issue: item 6)."""
+    out = {}
+    for v in ("adiabatic", "zeroth"):
+        r = run_episode(pretrained_mpc(robot="trunk", variant=v), "assm_gym/Trunk-Random-v0",
+                        seed=0, options={"task": _BowlCircle()})
+        late = r.t >= 1.0
+        out[v] = ise(r.t[late], r.tips[late], r.targets[late])
+        assert not r.diverged and r.metrics["solver_failures"] == 0
+    assert out["adiabatic"] < 0.7 * out["zeroth"]

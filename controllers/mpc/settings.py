@@ -3,7 +3,9 @@
 Every MPC entry of the leaderboard, every benchmark and :func:`controllers.pretrained_mpc`
 take their settings from :data:`TABLE` through :func:`closed_loop`. Task families:
 "free" (no workspace constraints) and "obstacles" (spherical obstacles), as the paper
-distinguishes them (a 0.02 s horizon without constraints, 0.05 s with). Presets:
+distinguishes them (a 0.02 s horizon without constraints, 0.05 s with), and "planar" (a
+task that scores only some workspace axes, ``Task.scored_axes``; the figure-8). A robot
+without a row for a family uses its "free" row. Presets:
 
 - "paper": the paper's settings (its closed-loop sections: trunk Qz = I, Ru = 1e-3 I; short arm horizon
   0.1 s, Qz = 10 I, Ru = 0.8 I; long arm horizon 0.1 s, Qz = 100 I, Ru = 0.5 I);
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 
 from .controller import MPCSettings
 
-FAMILIES = ("free", "obstacles")
+FAMILIES = ("free", "planar", "obstacles")
 PRESETS = ("tuned", "paper")
 
 
@@ -46,16 +48,22 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
     ("double_pendulum", "free", "paper"): ClosedLoop(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
-    # benchmarks/results/mpc_sweep_trunk_free.csv: the best total-input-cost setting of
-    # horizon {2, 5} x Ru {1e-3 .. 1e-6} (score 1.38; "static" at the same horizon and Ru
-    # scored 1.00 but leaves input directions the tracking cost does not see unpenalised:
-    # see docs/mpc.md, "The static-height bias")
+    # benchmarks/results/mpc_sweep_trunk_free.csv: the best setting of horizon {2, 5} x
+    # Ru {1e-3 .. 1e-6} x input cost {total, target} (score 1.00; the paper's total cost
+    # 1.57 at the same horizon and Ru): Ru penalises the deviation from the model's own
+    # static input at each target (docs/mpc.md, "The static-height bias")
     ("trunk", "free", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5)),
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")),
     # the free row with the paper's 0.05 s horizon; the margin from
     # benchmarks/results/mpc_sweep_trunk_obstacles.csv (the fewest runs deeper than 0.05 mm)
+    # benchmarks/results/mpc_sweep_trunk_planar.csv: the free row's horizon and Ru, the input
+    # cost chosen on planar training tracks (x-y scored, z = 0 below the bowl): total 1.00,
+    # target 1.17
+    ("trunk", "planar", "tuned"): ClosedLoop(
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="total")),
     ("trunk", "obstacles", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, obstacle_margin=0.5)),
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target",
+                               obstacle_margin=0.5)),
     ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
     ("trunk", "obstacles", "paper"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
@@ -70,8 +78,11 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
 
 
 def task_family(task) -> str:
-    """ "obstacles" for a task with obstacles, else "free"."""
-    return "obstacles" if tuple(task.obstacles) else "free"
+    """ "obstacles" for a task with obstacles, else "planar" for a task that scores only some
+    workspace axes, else "free"."""
+    if tuple(task.obstacles):
+        return "obstacles"
+    return "free" if getattr(task, "scored_axes", None) is None else "planar"
 
 
 def closed_loop(robot: str, family: str = "free", preset: str = "tuned") -> ClosedLoop:
