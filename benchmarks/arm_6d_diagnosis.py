@@ -141,7 +141,7 @@ def arm(name: str, path=None) -> None:
     zw = np.linalg.norm(s6.V_[2::3], axis=0)
     print("   origin delay embedding: singular values / first "
           + ", ".join(f"{v:.4f}" for v in s6.sigma_[:7] / s6.sigma_[0])
-          + f"; weight of SVD directions 1-6 on the z entries: "
+          + "; weight of SVD directions 1-6 on the z entries: "
           + ", ".join(f"{v:.2f}" for v in zw))
     z = np.asarray(ds.train[0])[:, 2] - ds.obs_s[2]
     print("   origin tip z - z_s [um], samples 60..69 of a decay: "

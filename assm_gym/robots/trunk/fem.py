@@ -48,7 +48,6 @@ from scipy import sparse
 from scipy.linalg.lapack import dpbtrf, dpbtrs
 
 from ..linalg3 import cross_mat as _cross_mat
-from ..linalg3 import mat_to_quat as _mat_to_quat
 from ..linalg3 import quat_to_mat as _quat_to_mat
 
 
