@@ -392,3 +392,35 @@ def test_every_shipped_model_loads_and_holds_its_rest_state():
         U = m.u_low_ + (m.u_high_ - m.u_low_) * rng.uniform(0.3, 0.7, size=(n, m.n_u_))
         assert np.all(np.isfinite(m.simulate(y0, U).z)), name
     assert all(len(h) == 1 for h in hashes.values()), hashes
+
+
+def test_kernels_of_a_frozen_local_model_equal_its_numpy_equations():
+    """An unbatched LocalSSM's rhs on rows, RK4 step and linearisation (numba kernels) equal
+    the numpy methods (a batch-of-one model takes that path) to 1e-12."""
+    from controllers.ssm.local import LocalSSM
+    rng = np.random.default_rng(3)
+    d, p, n_u, N, h = 4, 15, 6, 5, 0.01
+    E_w, E_r = monomial_exponents(d, 2), monomial_exponents(d, 3)
+    coef = {"V": rng.normal(size=(p, d)), "W": rng.normal(size=(p, len(E_w))),
+            "R": rng.normal(size=(d, len(E_r))), "B": rng.normal(size=(d, n_u)),
+            "u_s": rng.normal(size=n_u), "y_s": rng.normal(size=p)}
+    rest = {"C": current_selector(3, 5, [0, 1, 2]), "exps_w": E_w, "exps_r": E_r, "dt": h}
+    loc = LocalSSM(**coef, **rest)
+    ref = LocalSSM(**{k: v[None] for k, v in coef.items()}, **rest)
+    assert loc._kernel is not None and ref._kernel is None
+    r, u = 0.5 * rng.normal(size=(N, d)), rng.normal(size=(N, n_u))
+    close = {"rtol": 1e-12, "atol": 1e-12}
+    np.testing.assert_allclose(loc.rhs(r, u), ref.rhs(r, u), **close)
+    for k in range(N):
+        np.testing.assert_allclose(loc.step(r[k], u[k], h), ref.step(r[k], u[k], h)[0], **close)
+    a, b = loc.linearise(r, u), ref.linearise(r, u)
+    for name in ("A", "B", "c", "H", "g"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), **close, err_msg=name)
+    # the Taylor-corrected static input (kernel) against its numpy expression, a batch of q
+    m, _, _ = _redundant_linear_model("taylor", "qpr")
+    q = rng.uniform(-0.8, 0.8, size=(6, 2))
+    c = m.coefficients(q)
+    dr = np.einsum("npd,...np->...nd", m._t_V, c["y_s"][..., None, :] - m._t_y)
+    f = np.einsum("...n,...nd->...d", m._t_weights(q),
+                  m._t_f - np.einsum("nde,...ne->...nd", m._t_A, dr))
+    np.testing.assert_allclose(c["u_s"], np.einsum("kud,kd->ku", np.linalg.pinv(c["B"]), f), **close)

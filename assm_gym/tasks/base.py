@@ -32,7 +32,8 @@ def constant_speed_polyline(points: np.ndarray, t: np.ndarray, duration: float,
     """The points at times ``t`` [s] along the polyline ``points`` (n, w) traversed at
     constant speed from its first to its last point over ``duration`` [s]; (..., w).
     ``s``: the polyline's :func:`arclengths`, if the task keeps them (a task evaluated at
-    every control step should: they cost more than the interpolation)."""
+    every control step should: they cost more than the interpolation; and its points in
+    Fortran order, whose columns np.interp reads without a copy)."""
     s = arclengths(points) if s is None else s
     q = np.asarray(t) / duration * s[-1]
     return np.stack([np.interp(q, s, points[:, k]) for k in range(points.shape[1])], axis=-1)

@@ -104,7 +104,8 @@ class Pacman(Task):
                         np.full_like(phi, self.height)], axis=-1)
         pts = np.vstack([np.zeros(3), arc, np.zeros(3)])
         length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=-1)))
-        set_fields(self, _points=pts, _arclen=arclengths(pts), duration=length / self.speed)
+        set_fields(self, _points=np.asfortranarray(pts), _arclen=arclengths(pts),
+                   duration=length / self.speed)
         rng = np.random.default_rng(self.seed)
         obstacles = []
         for _ in range(self.n_obstacles):
@@ -184,7 +185,7 @@ class Spiral(Task):
             return float(np.sum(np.linalg.norm(np.diff(curve(turns), axis=0), axis=-1)))
 
         turns = brentq(lambda n: length(n) - self.target_length, 0.1, 10.0, xtol=1e-10)
-        points = curve(turns)
+        points = np.asfortranarray(curve(turns))     # contiguous columns for np.interp
         set_fields(self, _table=(turns, points, arclengths(points)),
                    duration=self.target_length / self.speed)
 

@@ -269,7 +269,8 @@ class MPC(Controller):
         Hq = np.einsum("ij,njk->nik", self._Lq, lin.H)
         gq = (lin.g - gamma) @ self._Lq.T
         # a diverging local model gives finite but absurd data that overflows in the QP
-        if not all(np.all(np.abs(a) < DATA_LIMIT) for a in (Ad, BdS, cd, Hq, gq, r0, r_ref)):
+        data = np.concatenate([a.reshape(-1) for a in (Ad, BdS, cd, Hq, gq, r0, r_ref)])
+        if not np.all(np.abs(data) < DATA_LIMIT):
             return None
         cost = self.settings.cost.input_cost
         if cost == "total":

@@ -10,6 +10,7 @@ start) and, with obstacles, Ao, bo, omega_o, sigma_max.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
@@ -139,23 +140,30 @@ class DirectQP:
         D = np.eye(nv) - np.eye(nv, k=-n_u)
         LD = np.kron(np.eye(N), Ldu) @ D
         self.G, self.LD, self.Ldu = G, LD, Ldu
+        self.P_v = 2.0 * (G.T @ G + LD.T @ LD)
         Pm = np.zeros((n, n), bool)
         for k in range(N):
             Pm[self.ir(k), self.ir(k)] = True
-        Pm[nr:nr + nv, nr:nr + nv] = True
-        self.P_v = 2.0 * (G.T @ G + LD.T @ LD)
+        Pm[nr:nr + nv, nr:nr + nv] = self.P_v != 0       # diagonal unless Ru, Rdu are not
         # rows: dynamics (N d), input box (N n_u), trust region (2 N d), s >= 0,
         # obstacles (N n_o), sigma >= 0
         no = N * n_o
         m = nr + nv + 2 * nr + 1 + (no + 1 if n_o else 0)
         Am = np.zeros((m, n), bool)
         A0 = np.zeros((m, n))
+        # the entries of A that change per solve, numbered in the order of the concatenated
+        # (-A_d,k for k >= 1, -B_d,k, Ao_k); -1 where A0 holds the (constant) entry
+        Ai = np.full((m, n), -1)
+        nA, nB = (N - 1) * d * d, N * d * n_u
         for k in range(N):
             rows = slice(k * d, (k + 1) * d)
             Am[rows, self.ir(k)] = True
+            A0[rows, self.ir(k)] = np.eye(d)
             if k:
                 Am[rows, self.ir(k - 1)] = True
+                Ai[rows, self.ir(k - 1)] = (k - 1) * d * d + np.arange(d * d).reshape(d, d)
             Am[rows, self.iv(k)] = True
+            Ai[rows, self.iv(k)] = nA + k * d * n_u + np.arange(d * n_u).reshape(d, n_u)
         A0[nr:nr + nv, nr:nr + nv] = np.eye(nv)
         t0, t1 = nr + nv, nr + nv + nr
         self.t0 = t0
@@ -170,6 +178,8 @@ class DirectQP:
             self.o0 = o0 = t1 + nr + 1
             for k in range(N):
                 Am[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = True
+                Ai[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = (
+                    nA + nB + k * n_o * d + np.arange(n_o * d).reshape(n_o, d))
             A0[o0:o0 + no, self.i_o] = 1.0              # a^T r + sigma >= b
             A0[o0 + no, self.i_o] = 1.0                 # 0 <= sigma <= sigma_max
             l0 += [np.zeros(no), [0.0]]
@@ -178,6 +188,14 @@ class DirectQP:
         self.A0, self.m = A0, m
         self.P_idx = self._pattern(np.triu(Pm))
         self.A_idx = self._pattern(Am)
+        # the same for P: (2 H_k^T H_k, k = 0..N-1) change, P_v is constant
+        Pi = np.full((n, n), -1)
+        P0 = np.zeros((n, n))
+        P0[nr:nr + nv, nr:nr + nv] = self.P_v
+        for k in range(N):
+            Pi[self.ir(k), self.ir(k)] = k * d * d + np.arange(d * d).reshape(d, d)
+        self.P_gather = self._gather(P0, Pi, self.P_idx)
+        self.A_gather = self._gather(A0, Ai, self.A_idx)
         self.l0, self.u0 = np.concatenate(l0), np.concatenate(u0)
         self.osqp, self.sparse, self.opts = osqp, sparse, opts
         self.solver = None
@@ -195,6 +213,25 @@ class DirectQP:
         indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=mask.shape[1]))])
         return rows, cols, indptr
 
+    @staticmethod
+    def _gather(const, src, idx):
+        """(the constant nonzeros in CSC order, the positions that change per solve, where
+        in the concatenated per-solve data each comes from)."""
+        s = src[idx[0], idx[1]]
+        var = np.flatnonzero(s >= 0)
+        return const[idx[0], idx[1]], var, s[var]
+
+    @staticmethod
+    def _fill(gather, data):
+        x = gather[0].copy()
+        x[gather[1]] = data[gather[2]]
+        return x
+
+    def _run(self):
+        """One OSQP solve: its info and solution x (osqp.OSQP.solve's fields)."""
+        self._ext.solve()
+        return SimpleNamespace(info=self._ext.info, x=self._ext.solution.x)
+
     def _csc(self, data, idx, shape):
         rows, _, indptr = idx
         return self.sparse.csc_matrix((data, rows, indptr), shape=shape)
@@ -202,29 +239,20 @@ class DirectQP:
     def solve(self, q):
         N, d, nr, nv = self.N, self.d, self.N * self.d, self.N * self.n_u
         n = self.n
-        P = np.zeros((n, n))
         qv = np.zeros(n)
         const = float(np.sum(q["g"] ** 2) + np.sum(q["ur"] ** 2))
-        for k in range(N):
-            H, g = q["H"][k], q["g"][k]
-            P[self.ir(k), self.ir(k)] = 2.0 * H.T @ H
-            qv[self.ir(k)] = 2.0 * H.T @ g
-        P[nr:nr + nv, nr:nr + nv] = self.P_v
+        H2 = 2.0 * np.swapaxes(q["H"], 1, 2)             # the cost sum_k ||H_k r_k + g_k||^2
+        HH = H2 @ q["H"]
+        qv[:nr] = (H2 @ q["g"][..., None]).reshape(-1)
         e = np.zeros(self.LD.shape[0])
         e[:self.n_u] = self.Ldu @ q["v_prev"]          # L (D v - e), e = (L v_0, 0, ...)
         qv[nr:nr + nv] = 2.0 * (self.G.T @ q["ur"].reshape(-1) - self.LD.T @ e)
         const += float(e @ e)
         qv[self.i_s] = q["omega"]
-        A = self.A0.copy()
+        A_data = [-q["A"][1:].reshape(-1), -q["B"].reshape(-1)]
         l, u = self.l0.copy(), self.u0.copy()
         beq = q["c"].copy()
         beq[0] += q["A"][0] @ q["r0"]
-        for k in range(N):
-            rows = slice(k * d, (k + 1) * d)
-            A[rows, self.ir(k)] = np.eye(d)
-            if k:
-                A[rows, self.ir(k - 1)] = -q["A"][k]
-            A[rows, self.iv(k)] = -q["B"][k]
         l[:nr] = u[:nr] = beq.reshape(-1)
         rc = q["rc"].reshape(-1)
         t0 = self.t0
@@ -233,26 +261,31 @@ class DirectQP:
         if self.n_o:
             qv[self.i_o] = q["omega_o"]
             o0, n_o = self.o0, self.n_o
-            for k in range(N):
-                A[o0 + k * n_o:o0 + (k + 1) * n_o, self.ir(k)] = q["Ao"][k]
+            A_data.append(q["Ao"].reshape(-1))
             l[o0:o0 + N * n_o] = q["bo"].reshape(-1)
             u[o0 + N * n_o] = min(q["sigma_max"], INF)
-        # the nonzeros in CSC order, read straight off the dense blocks (P's pattern is upper)
-        Px, Ax = P[self.P_idx[0], self.P_idx[1]], A[self.A_idx[0], self.A_idx[1]]
+        # the nonzeros in CSC order (P's pattern is upper)
+        Px = self._fill(self.P_gather, HH.reshape(-1))
+        Ax = self._fill(self.A_gather, np.concatenate(A_data))
+        shape_P, shape_A = (n, n), (self.m, n)
         if self.solver is None:
             self.solver = self.osqp.OSQP()
-            self.solver.setup(self._csc(Px, self.P_idx, P.shape), qv,
-                              self._csc(Ax, self.A_idx, A.shape), l, u, verbose=False, **self.opts)
-        else:
-            self.solver.update(q=qv, l=l, u=u, Px=Px, Ax=Ax)
+            self.solver.setup(self._csc(Px, self.P_idx, shape_P), qv,
+                              self._csc(Ax, self.A_idx, shape_A), l, u, verbose=False, **self.opts)
+            # the per-solve calls go to the extension object: osqp.OSQP's update() and
+            # solve() add bookkeeping (a derivative cache, a results namespace) of tens of us
+            self._ext = self.solver._solver
+        else:           # the bounds clipped to OSQP's infinity as osqp.OSQP.update clips them
+            self._ext.update_data_vec(q=qv, l=np.maximum(l, -INF), u=np.minimum(u, INF))
+            self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
         if q.get("x0") is not None:
-            self.solver.warm_start(x=np.concatenate([q["x0"], np.zeros(n - nr - nv)]))
-        res = self.solver.solve(raise_error=False)
+            self._ext.warm_start(np.concatenate([q["x0"], np.zeros(n - nr - nv)]), None)
+        res = self._run()
         if res.info.status_val in (1, 2) and res.info.status_polish != 1 and self.tight:
             # polishing (the active-set solve that makes a coarse ADMM solution exact) did
             # not succeed: the same problem to the tight tolerance
             self.solver.update_settings(**self.tight)
-            res = self.solver.solve(raise_error=False)
+            res = self._run()
             self.solver.update_settings(**self.coarse)
             self.tight_solves += 1
         if res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x)):
@@ -261,8 +294,8 @@ class DirectQP:
             # ADMM can stall on these problems (large dual values from the slack penalties):
             # the same data once more by Clarabel's interior point
             self.fallbacks += 1
-            sol = interior_point(self._csc(Px, self.P_idx, P.shape), qv,
-                                 self._csc(Ax, self.A_idx, A.shape), l, u)
+            sol = interior_point(self._csc(Px, self.P_idx, shape_P), qv,
+                                 self._csc(Ax, self.A_idx, shape_A), l, u)
             if sol is None:
                 return None
             x, obj = sol

@@ -88,6 +88,10 @@ class _Evaluator:
                     pe[j] -= 1
                     jidx[i, j] = 0 if sum(pe) == 0 else pos[tuple(pe)] + 1
         self.jidx, self.jcoef = jidx, E.astype(float)
+        # the same tables for the kernels (controllers/ssm/kernels.py): (first, steps, jidx, jcoef)
+        steps = np.concatenate([np.stack(lv, axis=1) for lv in self.levels] + [np.zeros((0, 3), int)])
+        self.tables = tuple(np.ascontiguousarray(a, np.int64) for a in (self.first, steps, jidx)) + (
+            np.ascontiguousarray(self.jcoef),)
 
     def __call__(self, r: np.ndarray) -> np.ndarray:
         out = np.empty(r.shape[:-1] + (self.m,))

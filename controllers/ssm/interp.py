@@ -77,11 +77,9 @@ class QPR:
         return self
 
     def _design(self, q: np.ndarray) -> np.ndarray:
+        """The basis prod_i x_i^e_i, x = (q - center) / scale, at queries q (K, n_basis)."""
         x = (np.atleast_2d(q) - self.center_) / self.scale_
-        out = np.ones(x.shape[:-1] + (self.exps_.shape[0],))
-        for j, e in enumerate(self.exps_):
-            out[..., j] = np.prod(x ** e, axis=-1)
-        return out
+        return np.prod(x[..., None, :] ** self.exps_, axis=-1)
 
     def __call__(self, q) -> np.ndarray:
         q = np.asarray(q, dtype=float)

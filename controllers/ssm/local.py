@@ -4,15 +4,19 @@ A :class:`LocalSSM` holds r = V^T (y - y_s), dr/dt = R phi_r(r) + B (u - u_s),
 y = y_s + W phi_w(r), z = C y (the constraint of the paper's eq. aSSM_mpc), simulates it
 (:func:`.features.rk4`) and linearises it along a reference (:class:`Linearisation`,
 analytic Jacobians). Its coefficients may carry leading batch axes (one local model per
-start point, integrated in one batch).
+start point, integrated in one batch). An unbatched model (the MPC's) evaluates ``rhs`` on
+rows of r, ``step`` and ``linearise`` by the numba kernels of :mod:`.kernels` (the same
+equations without numpy's per-call overhead).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from ..mpc.model import Linearisation
+from . import kernels
 from .features import _evaluator, rk4
 
 
@@ -52,6 +56,17 @@ class LocalSSM:
     def __post_init__(self):
         self._ev_w = _evaluator(self.exps_w)
         self._ev_r = _evaluator(self.exps_r)
+        # one frozen model (no batch axes): the kernels' (R, B, u_s, first, steps) of rhs
+        self._kernel = None
+        if self.R.ndim == 2 and self.B.ndim == 2 and np.ndim(self.u_s) == 1:
+            self._kernel = tuple(np.ascontiguousarray(a, float) for a in (self.R, self.B, self.u_s)
+                                 ) + self._ev_r.tables[:2]
+
+    @cached_property
+    def _output_map(self):
+        """(CW, Cy): z = Cy + CW phi_w(r), for the kernels."""
+        return (np.ascontiguousarray(self.C @ self.W, float),
+                np.ascontiguousarray(self.C @ self.y_s, float))
 
     @property
     def dim(self) -> int:
@@ -63,8 +78,11 @@ class LocalSSM:
 
     def rhs(self, r, u) -> np.ndarray:
         """dr/dt = R phi_r(r) + B (u - u_s)."""
-        return (np.einsum("...dm,...m->...d", self.R, self._ev_r(np.asarray(r, float)))
-                + np.einsum("...du,...u->...d", self.B, np.asarray(u, float) - self.u_s))
+        r, u = np.asarray(r, float), np.asarray(u, float)
+        if self._kernel is not None and r.ndim == 2 and u.shape == r.shape[:1] + self.u_s.shape:
+            return kernels.rhs_batch(*self._kernel, np.ascontiguousarray(r), np.ascontiguousarray(u))
+        return (np.einsum("...dm,...m->...d", self.R, self._ev_r(r))
+                + np.einsum("...du,...u->...d", self.B, u - self.u_s))
 
     def jacobians(self, r) -> tuple[np.ndarray, np.ndarray]:
         """(d rhs / d r, d rhs / d u) = (R Dphi_r(r), B), shapes (..., d, d), (..., d, n_u)."""
@@ -87,6 +105,13 @@ class LocalSSM:
     def linearise(self, r_ref, u_ref) -> Linearisation:
         """The affine model along a reference r_ref (N, d), u_ref (N, n_u)."""
         r_ref, u_ref = np.atleast_2d(r_ref), np.atleast_2d(u_ref)
+        if self._kernel is not None and self.W.ndim == 2 and np.ndim(self.y_s) == 1 and (
+                r_ref.ndim == 2 and u_ref.shape == r_ref.shape[:1] + self.u_s.shape):
+            A, c, H, g = kernels.linearise(*self._kernel[:3], self._ev_r.tables, *self._output_map,
+                                           self._ev_w.tables, np.ascontiguousarray(r_ref, float),
+                                           np.ascontiguousarray(u_ref, float))
+            return Linearisation(A, np.array(np.broadcast_to(self.B, A.shape[:1] + self.B.shape)),
+                                 c, H, g)
         A, Bm = self.jacobians(r_ref)
         f = self.rhs(r_ref, u_ref)
         c = f - np.einsum("nij,nj->ni", A, r_ref) - np.einsum("nij,nj->ni", Bm, u_ref)
@@ -96,6 +121,8 @@ class LocalSSM:
 
     def step(self, r, u, h: float) -> np.ndarray:
         """One classical RK4 step of length h [s] with u held."""
+        if self._kernel is not None and np.ndim(r) == 1 and np.ndim(u) == 1:
+            return kernels.rk4_step(*self._kernel, np.asarray(r, float), np.asarray(u, float), h)
         return rk4(lambda k, x: self.rhs(x, u), r, 1, h)[..., -1, :]
 
     def simulate(self, y0, U, substeps: int = 1, r0=None) -> Prediction:

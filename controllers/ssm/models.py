@@ -35,6 +35,7 @@ import time
 
 import numpy as np
 
+from . import kernels
 from .features import _evaluator, current_selector, monomial_exponents, rk4
 from .fitting import StaticFits, StaticSettings, fit_static
 from .interp import make_interpolant
@@ -160,6 +161,8 @@ class SSMModel:
             self._slices[k] = (slice(start, start + size), shapes[k])
             start += size
         self._interp = None
+        # the tip entries of every copy in a delay vector (the anchor of y_s at q)
+        self._tips = (self.n_obs_ * np.arange(self.n_copies)[:, None] + self.tip_index_).reshape(-1)
         if self._keys:
             kw = {"midw": {"k": self.midw_k, "l": self.midw_l},
                   "qpr": {"degree": self.qpr_degree}}.get(self.interpolation, {})
@@ -172,11 +175,12 @@ class SSMModel:
         N, d = self.Z_nodes_.shape[0], self.dim
         node = {k: self.Z_nodes_[:, sl].reshape((N,) + shp) for k, (sl, shp) in self._slices.items()}
         B = node["B"] if "B" in node else node["B1"]
-        self._t_V = node["V"] if "V" in node else np.broadcast_to(self.V0_, (N,) + self.V0_.shape)
+        V = node["V"] if "V" in node else np.broadcast_to(self.V0_, (N,) + self.V0_.shape)
         R = node["R"] if "R" in node else np.broadcast_to(self.R0_, (N,) + self.R0_.shape)
-        self._t_A = R[:, :, :d]                                   # linear part of each R_i
+        self._t_V = np.ascontiguousarray(V)
+        self._t_A = np.ascontiguousarray(R[:, :, :d])             # linear part of each R_i
         self._t_f = np.einsum("ndu,nu->nd", B, node["u_s"])       # B_i u_s,i
-        self._t_y = node["y_s"]
+        self._t_y = np.ascontiguousarray(node["y_s"])
         self._t_weights = weights.fit(self.q_nodes_, np.eye(N))   # q -> interpolation weights
 
     def _fixed(self) -> dict:
@@ -194,21 +198,17 @@ class SSMModel:
                 out["B" if k == "B1" else k] = Z[..., sl].reshape(batch + shp)
             if self.grid == "tip" and self.anchor == "grid" and "y_s" in self._slices:
                 ys = out["y_s"].copy()
-                for c in range(self.n_copies):
-                    ys[..., c * self.n_obs_ + self.tip_index_] = q
+                ys[..., self._tips] = np.tile(q, self.n_copies)     # every copy's tip is q
                 out["y_s"] = ys
             if self.forcing == "taylor" and "u_s" in self._slices:
                 # each node's forcing that would hold the local static state y_s(q),
                 # f_i = B_i u_s,i - A_i V_i^T (y_s(q) - y_s,i), interpolated; u_s = B(q)^+ f(q).
                 # Interpolating u_s itself mixes static inputs of unlike (redundant) points.
-                dr = np.einsum("npd,...np->...nd", self._t_V, out["y_s"][..., None, :] - self._t_y)
-                f = np.einsum("...n,...nd->...d", self._t_weights(q),
-                              self._t_f - np.einsum("nde,...ne->...nd", self._t_A, dr))
-                B = out["B"]
-                ok = np.isfinite(B).all(axis=(-2, -1)) & np.isfinite(f).all(axis=-1)
-                Binv = np.linalg.pinv(np.where(ok[..., None, None], B, 0.0))
-                u_s = np.einsum("...ud,...d->...u", Binv, np.where(ok[..., None], f, 0.0))
-                out["u_s"] = np.where(ok[..., None], u_s, np.nan)   # a diverged query stays NaN
+                B, ys, w = out["B"], out["y_s"], self._t_weights(q)
+                u_s = kernels.taylor_static_input(
+                    self._t_V, self._t_y, self._t_A, self._t_f, B.reshape((-1,) + B.shape[-2:]),
+                    w.reshape(-1, w.shape[-1]), ys.reshape(-1, ys.shape[-1]))
+                out["u_s"] = u_s.reshape(B.shape[:-2] + (-1,))   # NaN for a diverged query
         elif self.anchor not in ("grid", "interpolated"):
             raise ValueError("anchor must be 'grid' or 'interpolated'")
         return out
