@@ -152,3 +152,13 @@ def test_assm_beats_its_zeroth_order_on_the_bowl():
         out[v] = ise(r.t[late], r.tips[late], r.targets[late])
         assert not r.diverged and r.metrics["solver_failures"] == 0
     assert out["adiabatic"] < 0.7 * out["zeroth"]
+
+
+def test_osqp_public_api_path_gives_the_same_inputs(monkeypatch):
+    """The direct backend calls osqp 1.x's extension object where it has one; without it
+    (another osqp) the public methods give the same inputs."""
+    from controllers.mpc import qp
+    fast = _inputs(pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, 60)
+    monkeypatch.setattr(qp, "_extension", lambda solver: None)
+    public = _inputs(pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, 60)
+    np.testing.assert_allclose(public, fast, rtol=0, atol=1e-9)

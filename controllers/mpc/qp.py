@@ -115,6 +115,14 @@ class CvxpyQP:
                           float(self.s.value), sigma)
 
 
+def _extension(solver):
+    """osqp 1.x's extension object behind an ``osqp.OSQP`` (its private ``_solver``), or
+    None where this osqp has no such object with the methods :class:`DirectQP` calls."""
+    ext = getattr(solver, "_solver", None)
+    need = ("update_data_vec", "update_data_mat", "warm_start", "solve", "info", "solution")
+    return ext if all(hasattr(ext, a) for a in need) else None
+
+
 class DirectQP:
     """The same subproblem assembled for OSQP directly on a fixed sparsity pattern: a solve
     is a data update (``Px``, ``Ax``, ``q``, ``l``, ``u``) and a warm-started OSQP call,
@@ -199,6 +207,7 @@ class DirectQP:
         self.l0, self.u0 = np.concatenate(l0), np.concatenate(u0)
         self.osqp, self.sparse, self.opts = osqp, sparse, opts
         self.solver = None
+        self._ext = None
         self.fallbacks = 0          # solves OSQP did not finish, handed to Clarabel
         self.tight_solves = 0       # solves re-run to the tight tolerance (polish failed)
         # a coarse ADMM tolerance is enough where polishing succeeds (it returns the
@@ -229,6 +238,8 @@ class DirectQP:
 
     def _run(self):
         """One OSQP solve: its info and solution x (osqp.OSQP.solve's fields)."""
+        if self._ext is None:
+            return self.solver.solve(raise_error=False)
         self._ext.solve()
         return SimpleNamespace(info=self._ext.info, x=self._ext.solution.x)
 
@@ -272,14 +283,21 @@ class DirectQP:
             self.solver = self.osqp.OSQP()
             self.solver.setup(self._csc(Px, self.P_idx, shape_P), qv,
                               self._csc(Ax, self.A_idx, shape_A), l, u, verbose=False, **self.opts)
-            # the per-solve calls go to the extension object: osqp.OSQP's update() and
-            # solve() add bookkeeping (a derivative cache, a results namespace) of tens of us
-            self._ext = self.solver._solver
+            # the per-solve calls go to the extension object where it is the one osqp 1.x
+            # has: osqp.OSQP's update() and solve() add bookkeeping (a derivative cache, a
+            # results namespace) of tens of us; otherwise the public methods
+            self._ext = _extension(self.solver)
+        elif self._ext is None:
+            self.solver.update(q=qv, l=l, u=u, Px=Px, Ax=Ax)
         else:           # the bounds clipped to OSQP's infinity as osqp.OSQP.update clips them
             self._ext.update_data_vec(q=qv, l=np.maximum(l, -INF), u=np.minimum(u, INF))
             self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
         if q.get("x0") is not None:
-            self._ext.warm_start(np.concatenate([q["x0"], np.zeros(n - nr - nv)]), None)
+            x0 = np.concatenate([q["x0"], np.zeros(n - nr - nv)])
+            if self._ext is None:
+                self.solver.warm_start(x=x0)
+            else:
+                self._ext.warm_start(x0, None)
         res = self._run()
         if res.info.status_val in (1, 2) and res.info.status_polish != 1 and self.tight:
             # polishing (the active-set solve that makes a coarse ADMM solution exact) did
