@@ -43,7 +43,8 @@ def _s(**flat) -> MPCSettings:
 TABLE: dict[tuple[str, str, str], ClosedLoop] = {
     # the pendulum (no paper setting; "paper" repeats "tuned"): its 2D SSM moves the tip along
     # one mode shape within a horizon, so the learned static map carries the rest
-    # (input_cost="target"); benchmarks/results/mpc_sweep_double_pendulum_free.csv
+    # (input_cost="target"); benchmarks/results/mpc_sweep_double_pendulum_free.csv: horizon
+    # {5, 10} x Ru {1e-1, 1e-2, 1e-3} x input cost (score 1.00; total 9.33 at the same point)
     ("double_pendulum", "free", "tuned"): ClosedLoop(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
     ("double_pendulum", "free", "paper"): ClosedLoop(
@@ -67,11 +68,13 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
     ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
     ("trunk", "obstacles", "paper"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
-    # benchmarks/results/mpc_sweep_short_arm_free.csv: the best total-cost setting of
-    # horizon {5, 10} x Ru {1e-4 .. 1e-7} (score 2.82; "static" at the same point 2.02)
-    ("short_arm", "free", "tuned"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=1e-5)),
+    # benchmarks/results/mpc_sweep_short_arm_free.csv: the best setting of horizon {5, 10} x
+    # Ru {1e-4 .. 1e-7} x input cost {total, target} (score 1.63; total at horizon 5 4.61)
+    ("short_arm", "free", "tuned"): ClosedLoop(
+        "short_arm_4d", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target")),
     ("short_arm", "free", "paper"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8)),
-    # benchmarks/results/mpc_sweep_long_arm_free.csv (horizon 5; Ru 1e-5 .. 1e-7 x cost)
+    # benchmarks/results/mpc_sweep_long_arm_free.csv (horizon 5; Ru 1e-5 .. 1e-7 x input cost:
+    # total 1.001, target 1.008 at Ru 1e-5)
     ("long_arm", "free", "tuned"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-5)),
     ("long_arm", "free", "paper"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5)),
 }
