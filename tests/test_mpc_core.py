@@ -115,6 +115,18 @@ def test_a_failed_qp_gives_a_bounded_input_and_is_counted(pendulum, monkeypatch)
     assert np.all(np.isfinite(r.inputs)) and np.all(r.inputs >= lo) and np.all(r.inputs <= hi)
 
 
+def test_a_plan_the_local_model_blows_up_along_is_replaced_not_failed(pendulum, monkeypatch):
+    """A local model that diverges along the shifted plan (finite but absurd roll-out, as a
+    polynomial model far from its data gives) plans from r0 held instead: no failed step."""
+    mpc = MPC(SSMPlanningModel(pendulum), closed_loop("double_pendulum").settings)
+    real = MPC._rollout
+    monkeypatch.setattr(MPC, "_rollout", lambda self, loc, r0, U: 1e100 * real(self, loc, r0, U))
+    r = run_episode(mpc, PENDULUM, seed=0, options={"task": PerlinBox(period=1.0)})
+    assert r.metrics["solver_failures"] == 0 and not r.diverged
+    lo, hi = mpc.spec.u_low, mpc.spec.u_high
+    assert np.all(np.isfinite(r.inputs)) and np.all(r.inputs >= lo) and np.all(r.inputs <= hi)
+
+
 def test_the_figure8_is_scored_and_planned_in_x_y():
     task = Figure8()
     assert task.scored_axes == (0, 1)

@@ -353,7 +353,7 @@ class MPC(Controller):
         else:
             u_ref = np.concatenate([self._u_prev[1:], self._u_prev[-1:]])
         r_ref = self._rollout(loc, r0, u_ref)
-        if not np.all(np.isfinite(r_ref)):
+        if not np.all(np.abs(r_ref) < DATA_LIMIT):     # the local model diverged along the plan
             r_ref = np.tile(r0, (N + 1, 1))
         self._z_offset = np.zeros(spec.n_w)
         if len(self._obs_rho) and self.settings.obstacles.obstacle_offset:
