@@ -3,8 +3,8 @@
     python benchmarks/rl_agents.py [ROBOT ...]      # default: every shipped agent
 
 One harness episode (seed 0) per (controller, track), as the leaderboard runs them;
-the aSSM MPC's ISE is read from ``leaderboard/results/leaderboard.csv`` where it has
-an entry. Prints a Markdown table, writes ``benchmarks/results/rl_agents.csv`` and
+the aSSM MPC's ISE is read from the leaderboard's results
+(``leaderboard/results/full/leaderboard.csv``, else the quick one) where it has an entry. Prints a Markdown table, writes ``benchmarks/results/rl_agents.csv`` and
 ends with one ``name=value`` line per (robot, track). An episode that diverged
 (``rl_completed`` < 1) does not count as beating zero input. Evaluation only: no setting of
 the agents is chosen from these tracks.
@@ -26,12 +26,16 @@ from controllers import ZeroInput, run_episode  # noqa: E402
 
 
 def mpc_ise() -> dict[str, float]:
-    path = ROOT / "leaderboard" / "results" / "leaderboard.csv"
-    if not path.exists():
-        return {}
-    with open(path) as f:
-        return {r["env"].split("/")[-1]: float(r["ise"]) for r in csv.DictReader(f)
-                if r.get("controller") == "assm-mpc"}
+    """The aSSM MPC's median ISE per env without noise, from the full leaderboard (else the
+    quick one)."""
+    for path in (ROOT / "leaderboard" / "results" / "full" / "leaderboard.csv",
+                 ROOT / "leaderboard" / "results" / "leaderboard.csv"):
+        if path.exists():
+            with open(path) as f:
+                return {r["env_id"].split("/")[-1]: float(r["ise_median"])
+                        for r in csv.DictReader(f)
+                        if r["controller"] == "assm-mpc" and r["noise"] == "none"}
+    return {}
 
 
 def main(argv=None) -> None:
