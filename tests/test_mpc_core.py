@@ -127,6 +127,24 @@ def test_a_plan_the_local_model_blows_up_along_is_replaced_not_failed(pendulum, 
     assert np.all(np.isfinite(r.inputs)) and np.all(r.inputs >= lo) and np.all(r.inputs <= hi)
 
 
+def test_osqp_that_keeps_stalling_hands_the_episode_to_clarabel(pendulum, monkeypatch):
+    """After STALL_SWITCH OSQP stalls in a row the episode's subproblems go to Clarabel
+    alone (counted as fallbacks); the inputs are still solutions, not failures."""
+    from controllers.mpc import qp
+    mpc = MPC(SSMPlanningModel(pendulum), closed_loop("double_pendulum").settings)
+    calls = {"osqp": 0}
+
+    def stalled(self, *args):
+        calls["osqp"] += 1
+        return None
+
+    monkeypatch.setattr(DirectQP, "_osqp", stalled)
+    r = run_episode(mpc, PENDULUM, seed=0, options={"task": PerlinBox(period=1.0)})
+    assert calls["osqp"] == qp.STALL_SWITCH
+    assert mpc._qp.fallbacks == r.metrics["qp_solves"] > qp.STALL_SWITCH
+    assert r.metrics["solver_failures"] == 0
+
+
 def test_the_figure8_is_scored_and_planned_in_x_y():
     task = Figure8()
     assert task.scored_axes == (0, 1)

@@ -115,6 +115,9 @@ class CvxpyQP:
                           float(self.s.value), sigma)
 
 
+STALL_SWITCH = 5     # OSQP stalls in a row after which an episode's QPs go to Clarabel alone
+
+
 def _extension(solver):
     """osqp 1.x's extension object behind an ``osqp.OSQP`` (its private ``_solver``), or
     None where this osqp has no such object with the methods :class:`DirectQP` calls."""
@@ -209,6 +212,7 @@ class DirectQP:
         self.solver = None
         self._ext = None
         self.fallbacks = 0          # solves OSQP did not finish, handed to Clarabel
+        self.stalls = 0             # OSQP solves in a row that did not finish
         self.tight_solves = 0       # solves re-run to the tight tolerance (polish failed)
         # a coarse ADMM tolerance is enough where polishing succeeds (it returns the
         # active-set solution); ``tight`` is the tolerance of a re-solve where it does not
@@ -247,6 +251,48 @@ class DirectQP:
         rows, _, indptr = idx
         return self.sparse.csc_matrix((data, rows, indptr), shape=shape)
 
+    def _osqp(self, Px, qv, Ax, l, u, x0):
+        """The warm-started OSQP solve of the current data: (x, objective), or None where it
+        did not finish."""
+        n, nr, nv = self.n, self.N * self.d, self.N * self.n_u
+        if self.solver is None:
+            self.solver = self.osqp.OSQP()
+            self.solver.setup(self._csc(Px, self.P_idx, (n, n)), qv,
+                              self._csc(Ax, self.A_idx, (self.m, n)), l, u, verbose=False,
+                              **self.opts)
+            # the per-solve calls go to the extension object where it is the one osqp 1.x
+            # has: osqp.OSQP's update() and solve() add bookkeeping (a derivative cache, a
+            # results namespace) of tens of us; otherwise the public methods
+            self._ext = _extension(self.solver)
+        elif self._ext is None:
+            self.solver.update(q=qv, l=l, u=u, Px=Px, Ax=Ax)
+        else:           # the bounds clipped to OSQP's infinity as osqp.OSQP.update clips them
+            self._ext.update_data_vec(q=qv, l=np.maximum(l, -INF), u=np.minimum(u, INF))
+            self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+        if x0 is not None:
+            x0 = np.concatenate([x0, np.zeros(n - nr - nv)])
+            if self._ext is None:
+                self.solver.warm_start(x=x0)
+            else:
+                self._ext.warm_start(x0, None)
+        res = self._run()
+        if res.info.status_val in (1, 2) and res.info.status_polish != 1 and self.tight:
+            # polishing (the active-set solve that makes a coarse ADMM solution exact) did
+            # not succeed: the same problem to the tight tolerance
+            self.solver.update_settings(**self.tight)
+            res = self._run()
+            self.solver.update_settings(**self.coarse)
+            self.tight_solves += 1
+        if res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x)):
+            return res.x, res.info.obj_val
+        return None
+
+    def _interior(self, Px, qv, Ax, l, u):
+        """The same data by Clarabel (counted in ``fallbacks``)."""
+        self.fallbacks += 1
+        return interior_point(self._csc(Px, self.P_idx, (self.n, self.n)), qv,
+                              self._csc(Ax, self.A_idx, (self.m, self.n)), l, u)
+
     def solve(self, q):
         N, d, nr, nv = self.N, self.d, self.N * self.d, self.N * self.n_u
         n = self.n
@@ -278,45 +324,20 @@ class DirectQP:
         # the nonzeros in CSC order (P's pattern is upper)
         Px = self._fill(self.P_gather, HH.reshape(-1))
         Ax = self._fill(self.A_gather, np.concatenate(A_data))
-        shape_P, shape_A = (n, n), (self.m, n)
-        if self.solver is None:
-            self.solver = self.osqp.OSQP()
-            self.solver.setup(self._csc(Px, self.P_idx, shape_P), qv,
-                              self._csc(Ax, self.A_idx, shape_A), l, u, verbose=False, **self.opts)
-            # the per-solve calls go to the extension object where it is the one osqp 1.x
-            # has: osqp.OSQP's update() and solve() add bookkeeping (a derivative cache, a
-            # results namespace) of tens of us; otherwise the public methods
-            self._ext = _extension(self.solver)
-        elif self._ext is None:
-            self.solver.update(q=qv, l=l, u=u, Px=Px, Ax=Ax)
-        else:           # the bounds clipped to OSQP's infinity as osqp.OSQP.update clips them
-            self._ext.update_data_vec(q=qv, l=np.maximum(l, -INF), u=np.minimum(u, INF))
-            self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
-        if q.get("x0") is not None:
-            x0 = np.concatenate([q["x0"], np.zeros(n - nr - nv)])
-            if self._ext is None:
-                self.solver.warm_start(x=x0)
-            else:
-                self._ext.warm_start(x0, None)
-        res = self._run()
-        if res.info.status_val in (1, 2) and res.info.status_polish != 1 and self.tight:
-            # polishing (the active-set solve that makes a coarse ADMM solution exact) did
-            # not succeed: the same problem to the tight tolerance
-            self.solver.update_settings(**self.tight)
-            res = self._run()
-            self.solver.update_settings(**self.coarse)
-            self.tight_solves += 1
-        if res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x)):
-            x, obj = res.x, res.info.obj_val
+        if self.stalls >= STALL_SWITCH:
+            # OSQP stalled on this episode's last STALL_SWITCH solves in a row (TPWL's
+            # 28-D problems: every one, at 10000 ADMM iterations each): Clarabel alone
+            sol = self._interior(Px, qv, Ax, l, u)
         else:
-            # ADMM can stall on these problems (large dual values from the slack penalties):
-            # the same data once more by Clarabel's interior point
-            self.fallbacks += 1
-            sol = interior_point(self._csc(Px, self.P_idx, shape_P), qv,
-                                 self._csc(Ax, self.A_idx, shape_A), l, u)
+            sol = self._osqp(Px, qv, Ax, l, u, q.get("x0"))
+            self.stalls = 0 if sol is not None else self.stalls + 1
             if sol is None:
-                return None
-            x, obj = sol
+                # ADMM can stall on these problems (large dual values from the slack
+                # penalties): the same data once more by Clarabel's interior point
+                sol = self._interior(Px, qv, Ax, l, u)
+        if sol is None:
+            return None
+        x, obj = sol
         r = np.vstack([q["r0"], x[:nr].reshape(N, d)])
         return QPSolution(r, x[nr:nr + nv].reshape(N, self.n_u), float(obj + const),
                           float(max(x[self.i_s], 0.0)),
