@@ -56,10 +56,11 @@ ENV = {"double_pendulum": "assm_gym/DoublePendulum-Random-v0", "trunk": "assm_gy
        "short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0"}
 TASK = {"double_pendulum": "pendulum_random", "trunk": "trunk_random",
         "short_arm": "short_arm_random", "long_arm": "long_arm_random"}
-# grids: horizon (control steps) x Ru (per input unit^2) (x the input cost: "total" is the
-# paper's ||u||, "static" the deviation from the local static input; the same for the
-# zeroth order, whose static input is the origin's), Qz fixed at the paper's (only Qz / Ru
-# matters for a given horizon); obstacles: the margin [workspace units]
+# grids: horizon (control steps) x Ru (per input unit^2) x the input cost ("total" is the
+# paper's ||u||, "static" the deviation from the local static input, "target" from the
+# model's static input at each target; for the zeroth order, whose static input is the
+# origin's, all three are the same), Qz fixed at the paper's (only Qz / Ru matters for a
+# given horizon); obstacles: the margin [workspace units] x the input cost
 GRID = {
     "double_pendulum": dict(horizon=[5, 10], Ru=[1e-1, 1e-2, 1e-3],
                             input_cost=["total", "static", "target"]),
