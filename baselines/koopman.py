@@ -40,6 +40,7 @@ from scipy.linalg import expm, solve_discrete_are
 from controllers.base import Controller, EpisodeSpec
 from controllers.ssm import SSMFileError, finite_difference, load_dataset
 from controllers.ssm.fileio import atomic_write_npz, read_npz, to_jsonable
+from controllers.mpc.qp import weight_root
 
 KIND = "koopman_model"
 VERSION = 1
@@ -117,12 +118,10 @@ def lqr_gain(A, B, Q, R, h: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _weight(w, n: int, what: str) -> np.ndarray:
-    w = np.asarray(w, float)
-    W = np.diag(np.full(n, float(w))) if w.ndim == 0 else np.diag(w) if w.ndim == 1 else w
-    if W.shape != (n, n) or not np.allclose(W, W.T) or np.linalg.eigvalsh(W).min() < 0:
-        raise ValueError(f"{what} must be a scalar, {n} diagonal entries or a symmetric "
-                         f"positive semi-definite ({n}, {n}) matrix")
-    return W
+    """The weight matrix W (n, n) of a scalar, a diagonal (n,) or a matrix (checked as the
+    MPC core checks its weights)."""
+    L = weight_root(w, n, what)
+    return L.T @ L
 
 
 # -- the model -------------------------------------------------------------------------------
