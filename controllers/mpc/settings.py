@@ -55,13 +55,14 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
     # static input at each target (docs/mpc.md, "The static-height bias")
     ("trunk", "free", "tuned"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")),
-    # the free row with the paper's 0.05 s horizon; the margin from
-    # benchmarks/results/mpc_sweep_trunk_obstacles.csv (the fewest runs deeper than 0.05 mm)
     # benchmarks/results/mpc_sweep_trunk_planar.csv: the free row's horizon and Ru, the input
     # cost chosen on planar training tracks (x-y scored, z = 0 below the bowl): total 1.00,
     # target 1.17
     ("trunk", "planar", "tuned"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="total")),
+    # the free row with the paper's 0.05 s horizon; the margin and the input cost from
+    # benchmarks/results/mpc_sweep_trunk_obstacles.csv (the fewest runs deeper than 0.05 mm,
+    # then the score: target 1.47, total 1.81 at 0.5 mm)
     ("trunk", "obstacles", "tuned"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target",
                                obstacle_margin=0.5)),
