@@ -229,8 +229,7 @@ class TPWLModel:
         """Per-point backward-Euler steps (A_d, B_d, c_d) over h [s] (cached)."""
         cache = self.__dict__.setdefault("_steps", {})
         if h not in cache:
-            Ad = np.linalg.inv(np.eye(self.dim) - h * self.A)
-            cache[h] = (Ad, h * Ad @ self.B, h * np.einsum("nij,nj->ni", Ad, self.c))
+            cache[h] = _backward_euler(self.A, self.B, self.c, h)
         return cache[h]
 
     def step(self, r, u, h: float | None = None) -> np.ndarray:
@@ -356,6 +355,13 @@ def _relative_error(pred, true, n: int, floors) -> np.ndarray:
     return np.maximum(eq, ev)
 
 
+def _backward_euler(A, B, c, h: float):
+    """(A_d, B_d, c_d) = ((I - h A)^-1, h A_d B, h A_d c) of local models A (P, d, d),
+    B (P, d, n_u), c (P, d)."""
+    Ad = np.linalg.inv(np.eye(A.shape[-1]) - h * A)
+    return Ad, h * Ad @ B, h * np.einsum("nij,nj->ni", Ad, c)
+
+
 def _local_model(fe, U, x_ref, u, h: float):
     """(r_i, A, B, c) of the local model at fe's current state (x_i, v_i) and tensions u.
 
@@ -454,15 +460,15 @@ def build(fe=None, n_runs: int = 5, t_run: float = 2.0, u_max: float = 250.0,
 
     def add(u, at):
         pts.append((*_local_model(fe, U, x_ref, u, fe.dt), np.asarray(u, float)))
-        A = pts[-1][1]
-        Ad = np.linalg.inv(np.eye(2 * n_modes) - fe.dt * A)    # as TPWLModel.discrete
-        steps.append((Ad, fe.dt * Ad @ pts[-1][2], fe.dt * Ad @ pts[-1][3]))
+        _, A, B, c, _ = pts[-1]
+        steps.append([a[0] for a in _backward_euler(A[None], B[None], c[None], fe.dt)])
         where.add(at)
 
     def assemble():
         ri, A, B, c, ui = (np.array(a) for a in zip(*pts))
         m = TPWLModel(fe.name, fe.dt, U, x_ref, ri, ui, A, B, c, H, g,
                       np.zeros((0, 1, 2 * n_modes)), np.zeros((0, 0, fe.n_u)))
+        # the steps of the points so far, kept as they were added (TPWLModel.discrete's cache)
         m.__dict__["_steps"] = {fe.dt: tuple(np.array(a) for a in zip(*steps))}
         return m
 
