@@ -322,21 +322,10 @@ class KoopmanLQR(Controller):
         return np.clip(u, self.spec.u_low, self.spec.u_high)
 
 
-def _env_of(env_id: str) -> tuple[str, str]:
-    """(robot name, task family) of a registered env id (with or without "assm_gym/")."""
-    from assm_gym.envs.registry import ENVS
-    from assm_gym.tasks import make_task
-    from controllers.mpc import task_family
-    key = env_id.split("/")[-1]
-    if key not in ENVS:
-        raise ValueError(f"unknown env id {env_id!r}; known: {sorted(ENVS)}")
-    robot, task, _ = ENVS[key]
-    return robot, task_family(make_task(task))
-
-
 def koopman_lqr(env_id: str, **overrides) -> KoopmanLQR:
     """The ``koopman-lqr`` entry: the shipped model of the env's robot, the LQR preset."""
-    return KoopmanLQR(load_koopman(_env_of(env_id)[0]), **overrides)
+    from controllers.mpc import env_family
+    return KoopmanLQR(load_koopman(env_family(env_id)[0]), **overrides)
 
 
 def koopman_mpc(env_id: str, preset: str = "paper", **overrides):
@@ -346,8 +335,8 @@ def koopman_mpc(env_id: str, preset: str = "paper", **overrides):
     preset is the seed's comparison (the same Qz, Ru for every model on the trunk; the
     paper's Koopman Ru on the arms: short 1.5, long 0.01); ``preset="tuned"`` takes the
     aSSM's tuned row unchanged."""
-    from controllers.mpc import MPC, closed_loop
-    robot, family = _env_of(env_id)
+    from controllers.mpc import MPC, closed_loop, env_family
+    robot, family = env_family(env_id)
     settings = closed_loop(robot, family, preset).settings.replace(input_cost="target")
     if preset == "paper" and robot in PAPER_MPC_RU:
         settings = settings.replace(Ru=PAPER_MPC_RU[robot])

@@ -541,9 +541,8 @@ def tpwl_mpc(env_id: str, preset: str = "paper", **overrides):
     the input cost is the total input (TPWL has no static map). Privileged. The default
     "paper" preset is the seed's comparison (Qz = I, Ru = 1e-3 I for every trunk model);
     ``preset="tuned"`` takes the aSSM's tuned row (Ru = 1e-5)."""
-    from baselines.koopman import _env_of
-    from controllers.mpc import MPC, closed_loop
-    robot, family = _env_of(env_id)
+    from controllers.mpc import MPC, closed_loop, env_family
+    robot, family = env_family(env_id)
     if robot != "trunk":
         raise ValueError(f"TPWL needs the FE model: trunk tracks only, not {env_id!r}")
     settings = closed_loop(robot, family, preset).settings.replace(input_cost="total")

@@ -20,11 +20,9 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import assm_gym  # noqa: E402,F401
-from assm_gym.envs.registry import ENVS  # noqa: E402
 from controllers import ZeroInput, run_episode  # noqa: E402
 from controllers.assm_mpc import pretrained_mpc  # noqa: E402
-from controllers.mpc import task_family  # noqa: E402
-from assm_gym.tasks import make_task  # noqa: E402
+from controllers.mpc import env_family  # noqa: E402
 
 TRACKS = ["DoublePendulum-Track-v0", "Trunk-Figure8-v0", "Trunk-SphericalRandom-v0",
           "Trunk-SphericalRandomFast-v0", "Trunk-Pacman-v0", "Trunk-PacmanObstacles-v0",
@@ -37,8 +35,7 @@ EXTRA = {"Trunk-Figure8-v0": [("adiabatic", "trunk_4d", "tuned")]}
 
 def cases():
     for env in TRACKS:
-        robot, task, _ = ENVS[env]
-        family = task_family(make_task(task))
+        robot, family = env_family(env)
         for variant, recipe, preset in VARIANTS + EXTRA.get(env, []):
             yield f"assm_gym/{env}", robot, family, variant, recipe, preset
 

@@ -31,12 +31,10 @@ TRACKS = ["DoublePendulum-Track-v0", "Trunk-Figure8-v0", "Trunk-SphericalRandom-
 
 
 def _assm(env_id: str):
-    from assm_gym.envs.registry import ENVS
-    from assm_gym.tasks import make_task
     from controllers.assm_mpc import pretrained_mpc
-    from controllers.mpc import task_family
-    robot, task, _ = ENVS[env_id.split("/")[-1]]
-    return pretrained_mpc(robot=robot, family=task_family(make_task(task)))
+    from controllers.mpc import env_family
+    robot, family = env_family(env_id)
+    return pretrained_mpc(robot=robot, family=family)
 
 
 def controllers_for(env_id: str):

@@ -11,14 +11,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from assm_gym.envs.registry import ENVS
 from baselines.koopman import MODELS as KOOPMAN_MODELS
 from baselines.koopman import koopman_lqr, koopman_mpc
 from baselines.tpwl import MODELS as TPWL_MODELS
 from baselines.tpwl import tpwl_mpc
-from assm_gym.tasks import make_task
 from controllers import Controller, QuasiStaticPD, ZeroInput, pretrained_mpc
-from controllers.mpc import closed_loop, task_family
+from controllers.mpc import closed_loop, env_family
 from controllers.ssm.pretrained import pretrained_path
 
 PENDULUM = ("assm_gym/DoublePendulum-Track-v0",)
@@ -76,8 +74,7 @@ _PROBING = "probing preset (<= 15 min, 2 cores)"  # controllers/ssm/probing.py P
 
 def _row(env_id: str):
     """The closed-loop table's row for an env: (robot, family, ClosedLoop)."""
-    robot, task, _ = ENVS[env_id.split("/", 1)[1]]
-    family = task_family(make_task(task))
+    robot, family = env_family(env_id)
     return robot, family, closed_loop(robot, family)
 
 

@@ -3,8 +3,8 @@ episode, its settings and the one table of closed-loop settings."""
 from .controller import (MPC, CostSettings, MPCSettings, ObstacleSettings, QPSettings,
                          SCPSettings)
 from .model import Linearisation, LocalModel, PlanningModel
-from .settings import TABLE, ClosedLoop, closed_loop, task_family
+from .settings import TABLE, ClosedLoop, closed_loop, env_family, task_family
 
 __all__ = ["MPC", "MPCSettings", "CostSettings", "SCPSettings", "ObstacleSettings",
            "QPSettings", "Linearisation", "LocalModel", "PlanningModel", "TABLE",
-           "ClosedLoop", "closed_loop", "task_family"]
+           "ClosedLoop", "closed_loop", "env_family", "task_family"]

@@ -89,6 +89,17 @@ def task_family(task) -> str:
     return "free" if getattr(task, "scored_axes", None) is None else "planar"
 
 
+def env_family(env_id: str) -> tuple[str, str]:
+    """(robot name, task family) of a registered env id (with or without "assm_gym/")."""
+    from assm_gym.envs.registry import ENVS
+    from assm_gym.tasks import make_task
+    key = env_id.split("/")[-1]
+    if key not in ENVS:
+        raise ValueError(f"unknown env id {env_id!r}; known: {sorted(ENVS)}")
+    robot, task, _ = ENVS[key]
+    return robot, task_family(make_task(task))
+
+
 def closed_loop(robot: str, family: str = "free", preset: str = "tuned") -> ClosedLoop:
     """The row for ``robot``; a robot without an "obstacles" row uses its "free" one."""
     if family not in FAMILIES:
