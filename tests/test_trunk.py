@@ -255,16 +255,9 @@ def test_bad_input(trunk):
     for bad in (np.full(8, np.nan), np.array([0, 0, np.inf, 0, 0, 0, 0, 0]), np.zeros(7)):
         with pytest.raises(ValueError):
             trunk.step(bad)
-    # an inverted element raises SimulationDiverged and leaves the state as it was
-    trunk.reset()
-    x = trunk.x.copy()
-    n = trunk.tip_node
-    x[n] = x[n - trunk.mesh.nodes_per_layer] + np.array([0, 0, 2.0])   # through its layer
-    trunk.state = np.concatenate([x.ravel(), np.zeros(x.size)])
-    before = trunk.state
-    with pytest.raises(SimulationDiverged):
-        trunk.step(np.zeros(8))
-    assert np.array_equal(trunk.state, before)
+    # a non-finite state is refused
+    with pytest.raises(ValueError):
+        trunk.state = np.full(trunk.state.size, np.nan)
     trunk.reset()
 
 
@@ -339,3 +332,97 @@ def test_shipped_cross_section_beam_check_and_stiffness_against_p2_reference():
     assert n == 657
     p2, _ = reference_tip_compliance(ds=11.0, ds_flank=1.15, n_rings=(8,))
     assert 1.5 * ours < p2 < 3.0 * ours
+
+
+# -- the volume barrier: inversion robustness (docs/robots.md, "Resistance to inversion") --
+def _one_tet_energy_force(x, kappa=1500.0, J0=0.5):
+    from assm_gym.robots.trunk import fem
+    X = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    tets = np.array([[0, 1, 2, 3]])
+    g, vol = fem.reference_gradients(X, tets)
+    f = np.zeros((4, 3))
+    en, n_active, jmin = fem.barrier_pass(x, x, tets, g, vol, kappa, J0, 0.0, np.zeros(0),
+                                          1, 0, f, np.zeros((4, 3)), False)
+    K = fem.barrier_blocks(x, tets, g, vol, kappa, J0, True, np.zeros((1, 12, 12)))[0]
+    return en, f, K, n_active, jmin
+
+
+@pytest.mark.parametrize("J_target", [0.45, 0.3, 0.03, -0.2])
+def test_barrier_force_and_tangent_match_the_energy(J_target):
+    """Inside the barrier (log part and its Taylor continuation below J0 / 10, inverted
+    too), the force is -dE/dx and the tangent -df/dx, by central differences."""
+    rng = np.random.default_rng(3)
+    X = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    x = X + 0.05 * rng.standard_normal((4, 3))
+    x[3] = x[0] + (x[3] - x[0]) * 0.0 + np.array([0.1, 0.05, 1.0])
+    # move the apex along z until det F is J_target (det F is affine in its height)
+    J = lambda y: np.linalg.det(np.stack([y[1] - y[0], y[2] - y[0], y[3] - y[0]], axis=-1))
+    x1 = x.copy(); x1[3, 2] += 1.0
+    x[3, 2] += (J_target - J(x)) / (J(x1) - J(x))
+    en, f, K, n_active, jmin = _one_tet_energy_force(x)
+    assert n_active == 1 and jmin == pytest.approx(J_target)
+    d = rng.standard_normal((4, 3))
+    eps = 1e-6
+    e_p = _one_tet_energy_force(x + eps * d)
+    e_m = _one_tet_energy_force(x - eps * d)
+    assert -(e_p[0] - e_m[0]) / (2 * eps) == pytest.approx(np.sum(f * d), rel=1e-6)
+    fd_K = -(e_p[1] - e_m[1]).ravel() / (2 * eps)
+    np.testing.assert_allclose(K @ d.ravel(), fd_K, rtol=1e-5, atol=1e-6 * abs(fd_K).max())
+    assert np.allclose(K, K.T)
+    # the force raises det F: its work along dJ/dx is positive
+    dJ = np.array([(J(x + 1e-7 * np.eye(12)[i].reshape(4, 3)) - J(x)) / 1e-7 for i in range(12)])
+    assert np.dot(f.ravel(), dJ) > 0
+
+
+def test_barrier_is_zero_at_small_strain(trunk):
+    """The barrier acts only below det F = J0: the rest state and the small-strain
+    spectrum are the plain corotational trunk's (bit for bit at rest)."""
+    plain = Trunk(barrier=None)
+    assert trunk.min_volume_ratio() > trunk.J0
+    np.testing.assert_array_equal(trunk._rest, plain._rest)
+    u = np.array([150.0, 0, 0, 0, 100, 0, 0, 0])
+    trunk.reset(); plain.reset()
+    for _ in range(30):
+        trunk.step(u); plain.step(u)
+    np.testing.assert_array_equal(trunk.state, plain.state)
+    assert trunk.n_halvings == 0
+    trunk.reset()
+
+
+def test_full_trunk_tangent_inside_the_barrier(trunk):
+    """The trunk's force and consistent tangent at a state with tets inside the barrier
+    (the tip pushed into its layer), by central differences."""
+    x = trunk._rest[:3 * trunk.n_nodes].reshape(-1, 3).copy()
+    n, npl = trunk.tip_node, trunk.mesh.nodes_per_layer
+    x[n] = x[n] + 0.75 * (x[n - npl] - x[n])
+    s = np.concatenate([x.ravel(), 0 * x.ravel()])
+    trunk.state = s
+    assert 0 < trunk.min_volume_ratio() < trunk.J0
+    K = trunk.tangent_stiffness(s)
+    d = np.random.default_rng(4).standard_normal(trunk.n_free)
+    eps = 1e-6
+
+    def force(dx):
+        xx = x.copy()
+        xx[trunk.n_fixed:] += dx.reshape(-1, 3)
+        return trunk.force(np.concatenate([xx.ravel(), 0 * xx.ravel()]))
+
+    fd = -(force(eps * d) - force(-eps * d)) / (2 * eps)
+    assert np.linalg.norm(fd - K @ d) < 1e-6 * np.linalg.norm(fd)
+    trunk.reset()
+
+
+def test_inverted_tet_is_pushed_back(trunk):
+    """A tet inverted by hand gets a restoring force: the dynamics bring det F back
+    above zero, with a finite state, instead of failing."""
+    trunk.reset()
+    x = trunk.x.copy()
+    n = trunk.tip_node
+    x[n] = x[n - trunk.mesh.nodes_per_layer] + np.array([0, 0, 2.0])   # through its layer
+    trunk.state = np.concatenate([x.ravel(), np.zeros(x.size)])
+    assert trunk.min_volume_ratio() < 0
+    for _ in range(50):
+        trunk.step(np.zeros(8))
+    assert trunk.min_volume_ratio() > 0.2
+    assert np.all(np.isfinite(trunk.state))
+    trunk.reset()

@@ -527,3 +527,178 @@ def prism_pass(x, v, tets, g, vol, quats, pnodes, pslot, pvol, lam, kscale, ab, 
                         elif A != B:
                             ab[I * ld + J - I] += val
     return energy
+
+
+# ---------------------------------------------------------------------------
+# the volumetric barrier: resistance to inversion
+# ---------------------------------------------------------------------------
+@nb.njit(cache=True)
+def _log_barrier(J, J0):
+    d = J - J0
+    lg = np.log(J / J0)
+    return -d * d * lg, -2.0 * d * lg - d * d / J, -2.0 * lg - 4.0 * d / J + d * d / (J * J)
+
+
+@nb.njit(cache=True)
+def barrier_terms(J, J0):
+    """b(J), b'(J), b''(J) of the per-tet volume barrier (C2 everywhere):
+
+        b(J) = -(J - J0)^2 ln(J / J0)   for J_c <= J < J0 (0 for J >= J0),
+
+    continued below J_c = J0 / 10 by its second-order Taylor expansion at J_c, so an
+    inverted tet (J <= 0) has a finite energy and a restoring force toward J > 0 (the
+    stiffness there, b''(J_c) = 122 at J0 = 0.5, is what keeps loads from getting there).
+    """
+    if J >= J0:
+        return 0.0, 0.0, 0.0
+    Jc = 0.1 * J0
+    if J >= Jc:
+        return _log_barrier(J, J0)
+    b0, b1, b2 = _log_barrier(Jc, J0)
+    d = J - Jc
+    return b0 + b1 * d + 0.5 * b2 * d * d, b1 + b2 * d, b2
+
+
+@nb.njit(cache=True)
+def _deformation(x, tets, g, e, F):
+    for i in range(3):
+        for j in range(3):
+            s = 0.0
+            for a in range(4):
+                s += x[tets[e, a], i] * g[e, a, j]
+            F[i, j] = s
+
+
+@nb.njit(cache=True)
+def _cofactor(F, C):
+    """C = cof(F) = det(F) F^-T (dJ/dF); returns det F."""
+    C[0, 0] = F[1, 1] * F[2, 2] - F[1, 2] * F[2, 1]
+    C[0, 1] = F[1, 2] * F[2, 0] - F[1, 0] * F[2, 2]
+    C[0, 2] = F[1, 0] * F[2, 1] - F[1, 1] * F[2, 0]
+    C[1, 0] = F[0, 2] * F[2, 1] - F[0, 1] * F[2, 2]
+    C[1, 1] = F[0, 0] * F[2, 2] - F[0, 2] * F[2, 0]
+    C[1, 2] = F[0, 1] * F[2, 0] - F[0, 0] * F[2, 1]
+    C[2, 0] = F[0, 1] * F[1, 2] - F[0, 2] * F[1, 1]
+    C[2, 1] = F[0, 2] * F[1, 0] - F[0, 0] * F[1, 2]
+    C[2, 2] = F[0, 0] * F[1, 1] - F[0, 1] * F[1, 0]
+    return F[0, 0] * C[0, 0] + F[0, 1] * C[0, 1] + F[0, 2] * C[0, 2]
+
+
+@nb.njit(cache=True, fastmath=True)
+def barrier_pass(x, v, tets, g, vol, kappa, J0, kscale, ab, ld, n_fixed, f, kv, with_kv):
+    """The volume barrier ``Psi_b = kappa V_e b(det F_e)`` of each tet (see
+    :func:`barrier_terms`): zero while det F >= J0, so the small-strain model is
+    untouched, and infinite as an element collapses.
+
+    ADDS its force -kappa V b'(J) c_a (c_a = cof(F) g_a = dJ/dx_a) to ``f``, and, when
+    ``with_kv`` / ``ab`` has entries, its Gauss-Newton stiffness kappa V b''(J) c_a c_b^T
+    (positive semi-definite; the curvature of J itself is left to the static tangent,
+    :func:`barrier_blocks`) times v to ``kv`` / times ``kscale`` to the lower band.
+    Returns (energy [uJ], number of tets inside the barrier, smallest det F).
+    """
+    F = np.empty((3, 3))
+    C = np.empty((3, 3))
+    c = np.empty((4, 3))
+    assemble = ab.shape[0] > 0
+    energy = 0.0
+    n_active = 0
+    jmin = np.inf
+    for e in range(tets.shape[0]):
+        _deformation(x, tets, g, e, F)
+        J = _cofactor(F, C)
+        if J < jmin:
+            jmin = J
+        if J >= J0:
+            continue
+        n_active += 1
+        b0, b1, b2 = barrier_terms(J, J0)
+        kV = kappa * vol[e]
+        energy += kV * b0
+        cv = 0.0
+        for a in range(4):
+            na = tets[e, a]
+            for i in range(3):
+                c[a, i] = C[i, 0] * g[e, a, 0] + C[i, 1] * g[e, a, 1] + C[i, 2] * g[e, a, 2]
+                f[na, i] -= kV * b1 * c[a, i]
+                cv += c[a, i] * v[na, i]
+        if with_kv:
+            for a in range(4):
+                for i in range(3):
+                    kv[tets[e, a], i] += kV * b2 * cv * c[a, i]
+        if not assemble:
+            continue
+        s = kscale * kV * b2
+        for a in range(4):
+            na = tets[e, a]
+            if na < n_fixed:
+                continue
+            fa = 3 * (na - n_fixed)
+            for b in range(4):
+                nb_ = tets[e, b]
+                if nb_ < n_fixed:
+                    continue
+                fb = 3 * (nb_ - n_fixed)
+                for i in range(3):
+                    for k in range(3):
+                        I = fa + i
+                        J_ = fb + k
+                        if I >= J_:
+                            ab[J_ * ld + I - J_] += s * c[a, i] * c[b, k]
+    return energy, n_active, jmin
+
+
+@nb.njit(cache=True)
+def barrier_blocks(x, tets, g, vol, kappa, J0, consistent, out):
+    """ADDS the barrier's stiffness blocks (E, 12, 12) [mN/mm] to ``out``: the
+    Gauss-Newton part kappa V b'' c_a c_b^T, and with ``consistent`` the curvature of J,
+    kappa V b' d^2J/dx_a dx_b = -kappa V b' [F (g_a x g_b)]_x (the Hessian of the energy)."""
+    F = np.empty((3, 3))
+    C = np.empty((3, 3))
+    c = np.empty((4, 3))
+    for e in range(tets.shape[0]):
+        _deformation(x, tets, g, e, F)
+        J = _cofactor(F, C)
+        if J >= J0:
+            continue
+        _, b1, b2 = barrier_terms(J, J0)
+        kV = kappa * vol[e]
+        for a in range(4):
+            for i in range(3):
+                c[a, i] = C[i, 0] * g[e, a, 0] + C[i, 1] * g[e, a, 1] + C[i, 2] * g[e, a, 2]
+        for a in range(4):
+            for b in range(4):
+                for i in range(3):
+                    for k in range(3):
+                        out[e, 3 * a + i, 3 * b + k] += kV * b2 * c[a, i] * c[b, k]
+                if consistent and a != b:
+                    ga = g[e, a]
+                    gb = g[e, b]
+                    n0 = ga[1] * gb[2] - ga[2] * gb[1]
+                    n1 = ga[2] * gb[0] - ga[0] * gb[2]
+                    n2 = ga[0] * gb[1] - ga[1] * gb[0]
+                    w0 = F[0, 0] * n0 + F[0, 1] * n1 + F[0, 2] * n2
+                    w1 = F[1, 0] * n0 + F[1, 1] * n1 + F[1, 2] * n2
+                    w2 = F[2, 0] * n0 + F[2, 1] * n1 + F[2, 2] * n2
+                    # d^2J/dx_a,i dx_b,k = eps_ikm w_m = -[w]_x[i, k]
+                    s = kV * b1
+                    out[e, 3 * a + 0, 3 * b + 1] += s * w2
+                    out[e, 3 * a + 1, 3 * b + 0] -= s * w2
+                    out[e, 3 * a + 0, 3 * b + 2] -= s * w1
+                    out[e, 3 * a + 2, 3 * b + 0] += s * w1
+                    out[e, 3 * a + 1, 3 * b + 2] += s * w0
+                    out[e, 3 * a + 2, 3 * b + 1] -= s * w0
+    return out
+
+
+@nb.njit(cache=True)
+def min_det(x, tets, g):
+    """The smallest det F over the tets at positions x (<= 0: an inverted element)."""
+    F = np.empty((3, 3))
+    C = np.empty((3, 3))
+    jmin = np.inf
+    for e in range(tets.shape[0]):
+        _deformation(x, tets, g, e, F)
+        J = _cofactor(F, C)
+        if J < jmin:
+            jmin = J
+    return jmin

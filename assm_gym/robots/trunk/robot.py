@@ -7,9 +7,12 @@ cable tensions in mN, 0 <= u_i <= 800.
 Dynamics: M x'' = f(x) + f_g + B(x) u - C x', with f the corotational elastic force
 (by default with its volumetric part averaged over the three tets of each mesh
 prism, a B-bar that relieves volumetric locking; ``volumetric="tet"`` for plain
-linear tets), M the lumped mass (42 g in all, the same at every node), f_g gravity, C = a M + b K_w Rayleigh
-damping (a = b = 0.1) on the warped stiffness K_w = R K0 R^T. One linearised implicit
-Euler step per dt (the reference model's semantics):
+linear tets) plus a per-tet volume barrier that is zero while det F >= J0 = 0.5 and
+resists collapse beyond (``barrier``; :func:`.fem.barrier_terms`, docs/robots.md), M the
+lumped mass (42 g in all, the same at every node), f_g gravity, C = a M + b K_w Rayleigh
+damping (a = b = 0.1) on the warped stiffness K_w = R K0 R^T (with the barrier's
+Gauss-Newton stiffness where it acts). One linearised implicit Euler step per dt (the
+reference model's semantics; halved where it would invert a tet):
 
     (M (1 + h a) + h (h + b) K_w) dv = h [f(x) + f_g + B u - a M v - (h + b) K_w v],
     v <- v + dv,   x <- x + h v,
@@ -63,6 +66,10 @@ class Trunk(Robot):
         dt: step [s].
         polar_iters: Mueller iterations per tet per step (warm-started).
         mesh: a prebuilt :class:`.mesh.TrunkMesh` (overrides the resolution).
+        barrier: (J0, kappa [kPa]) of the volume barrier kappa V_e b(det F_e), zero
+            for det F >= J0, so the small-strain model is the plain corotational one;
+            kappa ``None`` is the bulk modulus E / (3 (1 - 2 nu)) (1500 kPa). ``None``
+            switches it off (the trunk before it: tets invert under large tensions).
         volumetric: ``"prism"`` (default) averages the volumetric strain over
             each prism of three tets (a B-bar), which relieves most of the
             volumetric locking that nu = 0.45 causes in this structured mesh;
@@ -83,7 +90,8 @@ class Trunk(Robot):
                  rayleigh: tuple[float, float] = (0.1, 0.1), gravity: float = 9810.0,
                  dt: float = 0.01, polar_iters: int = 2,
                  mesh: TrunkMesh | None = None, volumetric: str = "prism",
-                 lumping: str = "uniform") -> None:
+                 lumping: str = "uniform",
+                 barrier: tuple[float, float | None] | None = (0.5, None)) -> None:
         super().__init__()
         if dt <= 0 or E <= 0 or not 0 <= nu < 0.5 or mass <= 0 or polar_iters < 1:
             raise ValueError("need dt > 0, E > 0, 0 <= nu < 0.5, mass > 0, polar_iters >= 1")
@@ -111,6 +119,17 @@ class Trunk(Robot):
             raise ValueError("lumping is 'volume' or 'uniform'")
         self.params["lumping"] = lumping
         self._lam_t = self.lam if volumetric == "tet" else 0.0
+        if barrier is None:
+            self.J0, self.kappa = 0.0, 0.0
+        else:
+            J0, kappa = barrier
+            self.J0 = float(J0)
+            self.kappa = E / (3 * (1 - 2 * nu)) if kappa is None else float(kappa)
+            if not (0 < self.J0 < 1 and self.kappa > 0):
+                raise ValueError("barrier is (J0, kappa) with 0 < J0 < 1 and kappa > 0 [kPa]")
+        self.params["barrier"] = (self.J0, self.kappa)
+        self._bar_energy = 0.0
+        self.n_halvings = 0         # control steps taken in halves (see _advance)
         self.alpha, self.beta = map(float, rayleigh)
         self.polar_iters = int(polar_iters)
         self.n_fixed = m.n_fixed
@@ -166,6 +185,7 @@ class Trunk(Robot):
                                 self._lam_t, q, 0, 0.0, self._no_ab, 1, 0,
                                 self._f, self._kv, False)
         self._vol_energy = self._prism(x, x, q, 0.0, self._no_ab, False)
+        self._bar_energy = self._barrier(x, x, 0.0, self._no_ab, False)
         return jmin
 
     def _prism(self, x, v, q, kscale, ab, with_kv) -> float:
@@ -177,6 +197,16 @@ class Trunk(Robot):
                               self.pslot, self.pvol, self.lam, kscale, ab, self.kd + 1,
                               self.n_fixed, self._f, self._kv, with_kv, self._press,
                               self._bvec)
+
+    def _barrier(self, x, v, kscale, ab, with_kv) -> float:
+        """Add the volume barrier's force (and stiffness into the band) to the force/K v
+        buffers; returns its energy [uJ] (0 while every det F >= J0)."""
+        if self.kappa == 0.0:
+            return 0.0
+        energy, _, _ = fem.barrier_pass(x, v, self.tets, self.g, self.vol, self.kappa,
+                                        self.J0, kscale, ab, self.kd + 1, self.n_fixed,
+                                        self._f, self._kv, with_kv)
+        return energy
 
     def _total_force(self, x: np.ndarray, u: np.ndarray, q: np.ndarray) -> np.ndarray:
         """f(x) + f_g + B(x) u (N, 3) [mN] with exact rotations (stored in q)."""
@@ -191,7 +221,7 @@ class Trunk(Robot):
         """Total potential energy [uJ]: elastic + gravity + sum_i u_i L_i(x)."""
         self._exact_rotations(x, q)
         el = fem.elastic_energy(x, self.tets, self.g, self.vol, self.mu, self._lam_t, q)
-        el += self._vol_energy
+        el += self._vol_energy + self._bar_energy
         return el - float(np.sum(self.f_grav * x)) + float(u @ self.cables.lengths(x))
 
     def _stiffness(self, x: np.ndarray, q: np.ndarray, consistent: bool = True,
@@ -201,6 +231,9 @@ class Trunk(Robot):
         blocks = np.empty((len(self.tets), 12, 12))
         fem.tangent_blocks(x, self.tets, self.g, self.vol, self.mu, self._lam_t, q,
                            consistent, self._press, blocks)
+        if self.kappa > 0:
+            fem.barrier_blocks(x, self.tets, self.g, self.vol, self.kappa, self.J0,
+                               consistent, blocks)
         K = self._pattern.assemble(blocks)
         if self.volumetric == "prism":     # lam / V_p b b^T (press, b set at x, q)
             bf = self._bvec.reshape(len(self.pnodes), 18)
@@ -296,9 +329,22 @@ class Trunk(Robot):
         self.state = self._rest
         self.time = 0.0
 
+    # the halvings of a control step whose linearised Euler step would invert a tet
+    MAX_HALVINGS = 4
+
     def step(self, u) -> int:
         u, n_clipped = self.check_input(u)
-        h, a, b = self.dt, self.alpha, self.beta
+        self._advance(u, self.dt, 0)
+        self.time += self.dt
+        return n_clipped
+
+    def _advance(self, u: np.ndarray, h: float, depth: int) -> None:
+        """One linearised implicit Euler step of length h [s] (module docstring). A
+        step that would end with an inverted tet (the barrier keeps det F > 0 in
+        statics, a linearised step can overshoot it) is taken as two of h / 2
+        instead, up to :attr:`MAX_HALVINGS` times; a tet still inverted after them is
+        pushed back by the barrier's restoring force in the next steps."""
+        a, b = self.alpha, self.beta
         nf = self.n_fixed
         tm = self.timing
         if tm is not None:
@@ -307,20 +353,18 @@ class Trunk(Robot):
         ab = self._ab
         ab[:] = 0.0
         kscale = h * (h + b)
-        jmin = fem.element_pass(self.x, self.v, self.tets, self.g, self.vol, self.mu,
-                                self._lam_t, q, self.polar_iters, kscale,
-                                self._ab_flat, self.kd + 1, nf, self._f, self._kv, False)
+        fem.element_pass(self.x, self.v, self.tets, self.g, self.vol, self.mu, self._lam_t,
+                         q, self.polar_iters, kscale, self._ab_flat, self.kd + 1, nf,
+                         self._f, self._kv, False)
         self._prism(self.x, self.v, q, kscale, self._ab_flat, False)
-        if not jmin > 0:
-            raise SimulationDiverged(
-                f"trunk: inverted element (det F = {jmin:.3g}) at t = {self.time:.3f} s")
+        self._barrier(self.x, self.v, kscale, self._ab_flat, False)
         if tm is not None:
             t1 = time.perf_counter()
         f = self._f
         f += self.f_grav
         self.cables.forces(self.x, u, f)
         vf = self.v[nf:].ravel()
-        kv = dsbmv(self.kd, 1.0 / kscale, ab, vf, lower=1)      # K_w v from the band
+        kv = dsbmv(self.kd, 1.0 / kscale, ab, vf, lower=1)      # K v from the band
         rhs = h * (f[nf:].ravel() - a * self.m_free * vf - (h + b) * kv)
         ab[0] += self.m_free * (1.0 + h * a)
         if tm is not None:
@@ -337,15 +381,18 @@ class Trunk(Robot):
         if not (np.all(np.isfinite(x)) and np.max(np.abs(v)) < 1e6):
             raise SimulationDiverged(f"trunk: non-finite or exploding state at "
                                      f"t = {self.time:.3f} s")
+        if depth < self.MAX_HALVINGS and not fem.min_det(x, self.tets, self.g) > 0:
+            self.n_halvings += 1
+            self._advance(u, 0.5 * h, depth + 1)
+            self._advance(u, 0.5 * h, depth + 1)
+            return
         self.x, self.v, self.q = x, v, q
-        self.time += self.dt
         if tm is not None:
             t4 = time.perf_counter()
             for k, d in (("elements", t1 - t0), ("forces_rhs", t2 - t1),
                          ("factor_solve", t3 - t2), ("update", t4 - t3)):
                 tm[k] = tm.get(k, 0.0) + d
             tm["steps"] = tm.get("steps", 0) + 1
-        return n_clipped
 
     def static_jacobian(self, u, state=None) -> np.ndarray:
         """d tip / du (3, 8) [mm/mN] of the static map at the equilibrium ``state`` of
@@ -446,10 +493,10 @@ class Trunk(Robot):
         """Kinetic + elastic + gravitational energy [uJ] (gravity zero at z = 0)."""
         q = self.q.copy()
         el = fem.elastic_energy(self.x, self.tets, self.g, self.vol, self.mu, self._lam_t, q)
-        if self.volumetric == "prism":
-            f, kv, press, bv = self._f.copy(), self._kv.copy(), self._press.copy(), self._bvec.copy()
-            el += self._prism(self.x, self.x, q, 0.0, self._no_ab, False)
-            self._f, self._kv, self._press, self._bvec = f, kv, press, bv
+        f, kv, press, bv = self._f.copy(), self._kv.copy(), self._press.copy(), self._bvec.copy()
+        el += self._prism(self.x, self.x, q, 0.0, self._no_ab, False)
+        el += self._barrier(self.x, self.x, 0.0, self._no_ab, False)
+        self._f, self._kv, self._press, self._bvec = f, kv, press, bv
         kin = 0.5 * float(np.sum(self.m_node[:, None] * self.v ** 2))
         return kin + el - float(np.sum(self.f_grav * self.x))
 
