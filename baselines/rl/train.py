@@ -41,6 +41,10 @@ SAC_DEFAULTS = {"learning_rate": 1e-3, "buffer_size": 200_000, "batch_size": 256
                 "policy_kwargs": {"net_arch": [128, 128]}}
 PPO_DEFAULTS = {"learning_rate": 3e-4, "n_steps": 1024, "batch_size": 256, "gamma": 0.98,
                 "gae_lambda": 0.95, "n_epochs": 10, "policy_kwargs": {"net_arch": [128, 128]}}
+#: How ``assm-train`` runs, by default: where the envs are stepped (``"subproc"``: one worker
+#: process per env; ``"dummy"``: in the training process) and torch's thread count.
+#: Neither changes what is trained (same envs, data and updates).
+RUNTIME_DEFAULTS = {"vec_env": "subproc", "torch_threads": 1}
 REWARD_FLOOR = -100.0
 EVAL_SEEDS = tuple(10 ** 6 + i for i in range(3))   # held out: training draws tracks from seed, seed + 1
 
