@@ -32,6 +32,12 @@ def tiny_run(tmp_path_factory):
     model = Trainer("pendulum", run_dir, **kw).run(1_500, eval_every=1_000, checkpoint_every=1_000,
                                                    progress=False)
     first = model.num_timesteps
+    # a checkpoint written before these keys existed (runs under way) resumes the same way
+    state_path = run_dir / "checkpoint" / "state.json"
+    state = json.loads(state_path.read_text())
+    for key in ("hyper", "n_envs", "elapsed_s", "replay_refills", "continued_from"):
+        del state[key]
+    state_path.write_text(json.dumps(state))
     resumed = Trainer("pendulum", run_dir, **kw)
     model = resumed.run(2_000, resume=True, eval_every=1_000, checkpoint_every=1_000, progress=False)
     return run_dir, first, model, resumed

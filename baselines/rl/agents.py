@@ -85,8 +85,13 @@ def save_agent(model, card: dict, path: str | os.PathLike) -> dict:
     return card
 
 
-def load_agent(path: str | os.PathLike):
-    """Load ``path`` (.zip) and its card; return (model, card). Raises ``ValueError``."""
+def load_agent(path: str | os.PathLike, env=None):
+    """Load ``path`` (.zip) and its card; return (model, card). Raises ``ValueError``.
+
+    ``env`` (a VecEnv with the card's spaces) makes the model ready to train on it: the
+    zip holds the policy, its optimiser states and entropy coefficient, and the step
+    count, but no replay buffer.
+    """
     from stable_baselines3 import PPO, SAC
     path = Path(path)
     card_path = path.with_suffix(".json")
@@ -100,7 +105,7 @@ def load_agent(path: str | os.PathLike):
     if hashlib.sha256(data).hexdigest() != card["weights_sha256"]:
         raise ValueError(f"{path} is not the zip its card {card_path} describes (SHA-256 differs)")
     algo = {"SAC": SAC, "PPO": PPO}[card["algorithm"]]
-    model = algo.load(io.BytesIO(data), device="cpu")
+    model = algo.load(io.BytesIO(data), env=env, device="cpu")
     if model.observation_space.shape != (card["observation"]["size"],):
         raise ValueError(f"{path}: the model observes {model.observation_space.shape}, its card "
                          f"says ({card['observation']['size']},)")

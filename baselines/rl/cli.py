@@ -1,0 +1,123 @@
+"""The ``assm-train`` command line: train, continue (a run or a shipped agent) and ship.
+
+``assm-train --help`` lists every option with its default; :mod:`baselines.rl.train`
+holds the training itself.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import time
+from pathlib import Path
+
+from .agents import AGENTS_DIR, agent_path, atomic_write
+from .envs import ROBOTS, robot_name
+from .train import (EVAL_SEEDS, N_ENVS, PRESETS, RUNTIME_DEFAULTS, SAC_DEFAULTS, RunRefused,
+                    Trainer)
+from . import train as _train
+
+def ship(run_dir: str | Path, robot: str, which: str = "best") -> Path:
+    """Copy the run's ``best`` (lowest held-out ISE) or ``final`` agent to ``baselines/agents``."""
+    src = Path(run_dir) / f"{which}.zip"
+    dst = AGENTS_DIR / f"{robot_name(robot)}.zip"
+    card = json.loads(src.with_suffix(".json").read_text())
+    final = json.loads((Path(run_dir) / "final.json").read_text())
+    card["evaluations"] = final["evaluations"]        # the whole curve, whichever is shipped
+    card["trained_steps"], card["trained_wall_s"] = final["steps"], final["wall_s"]
+    card["shipped"] = which
+    atomic_write(dst, src.read_bytes())
+    atomic_write(dst.with_suffix(".json"), (json.dumps(card, indent=1) + "\n").encode())
+    return dst
+
+
+def _per_robot(key: str, fallback=None) -> str:
+    return ", ".join(f"{r} {PRESETS[r].get(key, fallback):,}" for r in sorted(PRESETS))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``assm-train`` command line; every option says its default."""
+    p = argparse.ArgumentParser(prog="assm-train", description=_train.__doc__.split("\n\n")[0])
+    p.add_argument("robot", help=f"one of {sorted(ROBOTS)} (or pendulum, or an env id)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="total env steps to reach (continuing: the new total, above the "
+                        f"steps done); default per robot: {_per_robot('steps')}")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --run-dir from its checkpoint (default: a new run)")
+    p.add_argument("--from-shipped", action="store_true",
+                   help="continue the shipped agent baselines/agents/ROBOT.zip (+ .json) in a "
+                        "new run in --run-dir: its policy, optimiser states and normalisation "
+                        "statistics; the replay buffer is refilled first (--refill-steps); "
+                        "needs --steps (default: a new run)")
+    p.add_argument("--refill-steps", type=int, default=None,
+                   help="policy steps without updates that refill the replay buffer of a run "
+                        "continued without one (--from-shipped); default: the agent's "
+                        f"learning_starts ({SAC_DEFAULTS['learning_starts']:,} for the shipped ones)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seeds the model and the training tracks (default: %(default)s)")
+    p.add_argument("--algo", choices=("sac", "ppo"), default="sac",
+                   help="the algorithm of a new run (default: %(default)s)")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help=f"envs stepped in parallel (default: {N_ENVS}; continuing: the "
+                        "checkpoint's or the agent's)")
+    p.add_argument("--vec-env", choices=("dummy", "subproc"), default=RUNTIME_DEFAULTS["vec_env"],
+                   help="step the envs in this process (dummy) or one worker process each "
+                        "(subproc); same training either way (default: %(default)s, the "
+                        "fastest in benchmarks/rl_throughput.py on a 2-core machine)")
+    p.add_argument("--torch-threads", type=int, default=RUNTIME_DEFAULTS["torch_threads"],
+                   help="torch's threads for the updates (default: %(default)s)")
+    p.add_argument("--run-dir", default=None, help="the run's folder (default: runs/rl/ROBOT)")
+    p.add_argument("--eval-every", type=int, default=None,
+                   help="env steps between held-out evaluations; default per robot: "
+                        f"{_per_robot('eval_every')}")
+    p.add_argument("--checkpoint-every", type=int, default=20_000,
+                   help="env steps between checkpoints (default: %(default)s)")
+    p.add_argument("--eval-episodes", type=int, default=None,
+                   help="held-out tracks per evaluation; default per robot: "
+                        f"{_per_robot('eval_episodes', len(EVAL_SEEDS))}")
+    p.add_argument("--ship", choices=("best", "final"), default=None,
+                   help="copy this agent of the run to baselines/agents/ROBOT.zip (+ .json) "
+                        "and plot its curve in benchmarks/figures (default: ship nothing)")
+    return p
+
+
+def main(argv=None) -> None:
+    t_start = time.perf_counter()
+    p = build_parser()
+    a = p.parse_args(argv)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)   # `kill` stops like Ctrl-C
+    robot = robot_name(a.robot)
+    run_dir = Path(a.run_dir or f"runs/rl/{robot}")
+    agent = None
+    if a.from_shipped:
+        agent = agent_path(robot)
+        if a.resume or a.steps is None:
+            p.error("--from-shipped starts a new run from the shipped agent: give --steps "
+                    "(the new total), without --resume")
+        if (run_dir / "checkpoint" / "state.json").exists():
+            p.error(f"{run_dir} already holds a run: continue it with --resume, or give "
+                    f"another --run-dir")
+    steps = a.steps or PRESETS[robot]["steps"]
+    n_eval = a.eval_episodes or PRESETS[robot].get("eval_episodes", len(EVAL_SEEDS))
+    trainer = Trainer(robot, run_dir, seed=a.seed, algo=a.algo, n_envs=a.n_envs,
+                      subprocess=a.vec_env == "subproc", torch_threads=a.torch_threads,
+                      refill_steps=a.refill_steps,
+                      eval_seeds=tuple(10 ** 6 + i for i in range(n_eval)))
+    try:
+        trainer.run(steps, resume=a.resume, eval_every=a.eval_every or PRESETS[robot]["eval_every"],
+                    checkpoint_every=a.checkpoint_every, from_agent=agent)
+    except (RunRefused, FileNotFoundError) as e:
+        p.error(str(e))
+    last = trainer.history[-1]
+    lines = [f"steps={last['steps']}", f"eval_ise={last['ise']:.6g}",
+             f"best_eval_ise={trainer.best_ise:.6g}", f"zero_input_ise={trainer.zero['ise']:.6g}",
+             f"training_wall_s={trainer.wall_s:.0f}", f"elapsed_s={trainer.elapsed_s:.0f}"]
+    if a.ship:
+        from .plots import training_curve
+        dst = ship(run_dir, robot, a.ship)
+        lines += [f"shipped={dst}", f"curve={training_curve(dst.with_suffix('.json'))}"]
+    print("\n".join(lines + [f"wall_s={time.perf_counter() - t_start:.0f}"]))
+
+
+if __name__ == "__main__":
+    main()

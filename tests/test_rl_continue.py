@@ -1,0 +1,139 @@
+"""``assm-train``: its help and refusals, its times, and continuing a shipped agent."""
+from __future__ import annotations
+
+import json
+import re
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from baselines.rl import PRESETS, Trainer, evaluate, load_agent, make_rl_controller  # noqa: E402
+from baselines.rl.agents import agent_path  # noqa: E402
+from baselines.rl.cli import build_parser, main  # noqa: E402
+from baselines.rl.train import RunRefused  # noqa: E402
+
+SHORT = {"task_kwargs": {"period": 2.0}}     # 2-s random tracks (200 steps)
+SEEDS = (10 ** 6,)
+AGENT = agent_path("double_pendulum")
+needs_agent = pytest.mark.skipif(not AGENT.exists(), reason="no shipped pendulum agent")
+
+
+def _adam_steps(model) -> int:
+    """The step count of the actor's Adam optimiser (one per gradient update)."""
+    state = model.actor.optimizer.state_dict()["state"]
+    return int(next(iter(state.values()))["step"])
+
+
+def _params(model) -> np.ndarray:
+    return np.concatenate([p.detach().numpy().ravel() for p in model.actor.parameters()])
+
+
+def test_every_option_says_its_real_default():
+    parser = build_parser()
+    text = parser.format_help()
+    assert "see ``--help``" not in text and "(default: None)" not in text
+    for action in parser._actions:
+        if action.dest != "help":
+            assert action.help and len(action.help) > 15, action.dest
+    flat = " ".join(text.split())
+    for key in ("steps", "eval_every"):      # the per-robot defaults, not "default per robot"
+        for robot, preset in PRESETS.items():
+            assert f"{robot} {preset[key]:,}" in flat, (key, robot)
+
+
+def test_too_few_steps_are_refused_before_any_work(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    with pytest.raises(SystemExit) as exc:
+        main(["pendulum", "--steps", "300", "--run-dir", str(run_dir)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "learning_starts = 2000" in err and "above 2000" in err
+    assert not run_dir.exists()                      # refused before building anything
+    trainer = Trainer("pendulum", run_dir, hyper={"learning_starts": 500})
+    with pytest.raises(RunRefused, match="after step 500"):
+        trainer.run(500)
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        trainer.run(5_000, resume=True)
+    with pytest.raises(SystemExit):
+        main(["pendulum", "--from-shipped", "--run-dir", str(run_dir)])   # no --steps
+
+
+@pytest.fixture(scope="module")
+def continued(tmp_path_factory):
+    """The shipped pendulum agent continued for 100 refill + 200 training steps, then resumed."""
+    run_dir = tmp_path_factory.mktemp("continued")
+    kw = dict(subprocess=False, eval_seeds=SEEDS, env_kwargs=SHORT, refill_steps=100)
+    shipped, card = load_agent(AGENT)
+    start = card["steps"]
+    trainer = Trainer("pendulum", run_dir, **kw)
+    t0 = time.perf_counter()
+    model = trainer.run(start + 300, from_agent=AGENT, eval_every=10 ** 6, progress=False)
+    wall = time.perf_counter() - t0
+    state = {"n_updates": model._n_updates, "adam": _adam_steps(model), "params": _params(model),
+             "final": json.loads((run_dir / "final.json").read_text()), "wall": wall,
+             "buffer": model.replay_buffer.size() * model.n_envs, "elapsed": trainer.elapsed_s,
+             "history": list(trainer.history)}
+    return run_dir, shipped, card, state, kw
+
+
+@needs_agent
+def test_continuing_a_shipped_agent_starts_from_it(continued):
+    run_dir, shipped, card, s, _ = continued
+    start = card["steps"]
+    # the first evaluation is the shipped agent's own score on these tracks: same weights
+    # and normalisation (a fresh policy, or other statistics, would score otherwise)
+    alone = evaluate(make_rl_controller("DoublePendulum-Random-v0"), "DoublePendulum-Random-v0",
+                     SEEDS, SHORT)
+    assert s["history"][0]["steps"] == start
+    assert s["history"][0]["ise"] == pytest.approx(alone["ise"], rel=1e-9)
+    # the step count and the optimisers go on: 100 refill steps (no update), then one
+    # update per 2 env steps
+    final = s["final"]
+    assert final["steps"] == start + 300 and s["history"][-1]["steps"] == start + 300
+    assert s["n_updates"] - shipped._n_updates == 100
+    assert s["adam"] == _adam_steps(shipped) + 100 > 100     # not a fresh optimiser
+    assert s["buffer"] == 300                                # refilled, then trained on
+    assert final["replay_refills"] == [{"at_steps": start, "steps": 100, "actions": (
+        "the policy's stochastic actions, no gradient updates")}]
+    moved = np.linalg.norm(s["params"] - _params(shipped))
+    assert 0 < moved < 0.2 * np.linalg.norm(_params(shipped))   # trained on, from the weights
+    assert final["obs_normalisation"]["count"] >= card["obs_normalisation"]["count"] + 300
+    assert final["continued_from"]["weights_sha256"] == card["weights_sha256"]
+    assert final["wall_s"] > card["wall_s"]                  # training time goes on
+    assert 0 < s["elapsed"] <= s["wall"] and s["elapsed"] > 0.8 * s["wall"]   # this run's time
+
+
+@needs_agent
+def test_a_continued_agent_resumes_with_its_replay_buffer(continued):
+    run_dir, shipped, card, s, kw = continued
+    trainer = Trainer("pendulum", run_dir, **kw)
+    with pytest.raises(RunRefused, match="already has"):
+        trainer.run(card["steps"] + 300, resume=True)
+    model = trainer.run(card["steps"] + 400, resume=True, eval_every=10 ** 6, progress=False)
+    assert model._n_updates == s["n_updates"] + 50           # no second refill
+    assert len(trainer.refills) == 1 and model.replay_buffer.size() * model.n_envs == 400
+    assert trainer.elapsed_s > s["elapsed"] and trainer.history[:len(s["history"])] == s["history"]
+
+
+@needs_agent
+def test_assm_train_from_shipped(tmp_path, capsys):
+    """The command line a user types: continue the shipped pendulum by a few hundred steps."""
+    card = json.loads(AGENT.with_suffix(".json").read_text())
+    run_dir = tmp_path / "run"
+    args = ["pendulum", "--from-shipped", "--steps", str(card["steps"] + 300), "--refill-steps",
+            "100", "--eval-episodes", "1", "--vec-env", "dummy", "--run-dir", str(run_dir)]
+    t0 = time.perf_counter()
+    main(args)
+    wall = time.perf_counter() - t0
+    out = dict(re.findall(r"^(\w+)=(\S+)$", capsys.readouterr().out, re.M))
+    assert int(out["steps"]) == card["steps"] + 300
+    assert 0.8 * wall - 1 <= float(out["wall_s"]) <= wall + 1      # the command's real time
+    assert float(out["training_wall_s"]) > card["wall_s"]
+    final = json.loads((run_dir / "final.json").read_text())
+    assert final["vec_env"] == "dummy" and final["continued_from"]["steps"] == card["steps"]
+    with pytest.raises(SystemExit):               # the folder holds a run now: --resume it
+        main(args)
+    assert "already holds a run" in capsys.readouterr().err
