@@ -99,7 +99,9 @@ def test_continuing_a_shipped_agent_starts_from_it(continued):
     assert final["replay_refills"] == [{"at_steps": start, "steps": 100, "actions": (
         "the policy's stochastic actions, no gradient updates")}]
     moved = np.linalg.norm(s["params"] - _params(shipped))
-    assert 0 < moved < 0.2 * np.linalg.norm(_params(shipped))   # trained on, from the weights
+    # trained on, from the shipped weights (0.15 of their norm after 100 updates; a fresh
+    # initialisation is further away than that norm)
+    assert 0 < moved < 0.5 * np.linalg.norm(_params(shipped))
     assert final["obs_normalisation"]["count"] >= card["obs_normalisation"]["count"] + 300
     assert final["continued_from"]["weights_sha256"] == card["weights_sha256"]
     assert final["wall_s"] > card["wall_s"]                  # training time goes on
