@@ -19,8 +19,11 @@ the first 16 updates (at most 3 s of them) are not timed (warm-up).
 
 Each figure is env steps per wall second; ``cpu`` is env steps per CPU second of the
 training process and its workers (the figure to read on a shared, loaded machine, where
-wall time counts other processes' turns). Ends with ``name=value`` lines, the fastest
-setup over all robots (highest geometric mean of the SAC steps per wall second) last.
+wall time counts other processes' turns). Ends with ``name=value`` lines: the load
+average at the start and the end (``under_load=1`` when either is at least half the cpu
+count), every figure, and last the fastest setup over all robots (highest geometric mean
+of the SAC steps per wall second) and whether it is ``assm-train``'s default. About 7
+minutes for the four robots (each builds its envs twice; the trunk's take the longest).
 """
 from __future__ import annotations
 
@@ -122,6 +125,11 @@ def measure(robot: str, seconds: float, run_dir: Path) -> dict:
     return out
 
 
+def _under_load(load: float) -> bool:
+    """Whether a load average means the measurement shared the cpus (half of them busy)."""
+    return load >= 0.5 * os.cpu_count()
+
+
 def _label(vec_env: str, threads: int | None) -> str:
     procs = "1 process" if vec_env == "dummy" else "2 workers"
     return f"{vec_env} ({procs})" + ("" if threads is None else f", torch {threads} thread(s)")
@@ -136,9 +144,10 @@ def main(argv=None) -> int:
                    help="wall seconds of each measurement (6 per robot)")
     a = p.parse_args(argv)
     load = os.getloadavg()[0]
-    print(f"{os.cpu_count()} cpus, load average {load:.2f} at the start: the wall figures count "
-          f"other processes' turns on a shared machine (taken under load if the load is near or "
-          f"above the cpu count); the cpu figures do not", flush=True)
+    print(f"{os.cpu_count()} cpus, load average {load:.2f} at the start"
+          + (" (taken UNDER LOAD: " if _under_load(load) else " (")
+          + "the wall figures count other processes' turns on a shared machine; the cpu "
+          "figures do not)", flush=True)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for robot in a.robots:
@@ -155,7 +164,9 @@ def main(argv=None) -> int:
     print(f"\nfastest SAC setup (geometric mean over {len(results)} robot(s) of env steps per "
           f"wall s): {_label(*best)}; assm-train's default: "
           f"{_label(RUNTIME_DEFAULTS['vec_env'], RUNTIME_DEFAULTS['torch_threads'])}")
-    print(f"load_average_end={os.getloadavg()[0]:.2f}\nload_average_start={load:.2f}")
+    end = os.getloadavg()[0]
+    print(f"load_average_start={load:.2f}\nload_average_end={end:.2f}\n"
+          f"under_load={int(_under_load(load) or _under_load(end))}")
     for robot, figs in results.items():
         for (vec_env, threads), f in figs.items():
             key = f"{robot}_{vec_env}" + ("_env" if threads is None else f"_sac_t{threads}")

@@ -17,6 +17,7 @@ from .train import (EVAL_SEEDS, N_ENVS, PRESETS, RUNTIME_DEFAULTS, SAC_DEFAULTS,
                     Trainer)
 from . import train as _train
 
+
 def ship(run_dir: str | Path, robot: str, which: str = "best") -> Path:
     """Copy the run's ``best`` (lowest held-out ISE) or ``final`` agent to ``baselines/agents``."""
     src = Path(run_dir) / f"{which}.zip"

@@ -52,7 +52,7 @@ N_ENVS = 2
 #: process per env; ``"dummy"``: in the training process) and torch's thread count.
 #: Neither changes what is trained (same envs, data and updates). The fastest setup of
 #: ``benchmarks/rl_throughput.py`` on this project's 2-core machine, under load (load
-#: average 4-7.7): SAC env steps per wall s, geometric mean of the four robots, 44.6
+#: average 4.3 at its start, 8.4 at its end): SAC env steps per wall s, geometric mean of the four robots, 44.6
 #: (subproc, 1 thread), 36.7 (dummy, 1), 2.5 (subproc, 2), 2.1 (dummy, 2).
 RUNTIME_DEFAULTS = {"vec_env": "subproc", "torch_threads": 1}
 REWARD_FLOOR = -100.0
