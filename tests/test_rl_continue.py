@@ -139,3 +139,22 @@ def test_assm_train_from_shipped(tmp_path, capsys):
     with pytest.raises(SystemExit):               # the folder holds a run now: --resume it
         main(args)
     assert "already holds a run" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", sorted(p.stem for p in AGENT.parent.glob("*.zip")))
+def test_every_shipped_agent_loads_for_training(robot, tmp_path):
+    """Every shipped zip + card gives a model ready to train on: weights, optimiser states,
+    step count and normalisation statistics (the envs of each robot are built: minutes)."""
+    shipped, card = load_agent(agent_path(robot))
+    model, _ = Trainer(robot, tmp_path, subprocess=False).load_for_training(agent_path(robot))
+    venv = model.get_env()
+    try:
+        assert model.num_timesteps == card["steps"] and model.replay_buffer.size() == 0
+        assert _adam_steps(model) == model._n_updates == shipped._n_updates > 0
+        assert venv.obs_rms.count == card["obs_normalisation"]["count"]
+        x = venv.reset()
+        np.testing.assert_array_equal(model.predict(x, deterministic=True)[0],
+                                      shipped.predict(x, deterministic=True)[0])
+    finally:
+        venv.close()

@@ -233,26 +233,15 @@ class Trainer:
         return model
 
     def _from_agent(self, path: Path):
-        """The agent at ``path`` (zip + card) ready to train on: weights, optimisers, statistics."""
-        from stable_baselines3.common.vec_env import VecNormalize
-
+        """The agent at ``path`` ready to train on (:meth:`load_for_training`), with the card's
+        curve up to it where this run measures as its card did; returns (model, card, same)."""
         from controllers import ZeroInput
-        card = json.loads(path.with_suffix(".json").read_text())
-        norm = card["obs_normalisation"]
-        venv = VecNormalize(self._venv(card["steps"]), norm_obs=True, norm_reward=False,
-                            clip_obs=norm["clip_obs"], gamma=self.hyper["gamma"],
-                            epsilon=norm["epsilon"])
-        venv.obs_rms.mean = np.asarray(norm["mean"], dtype=np.float64)
-        venv.obs_rms.var = np.asarray(norm["var"], dtype=np.float64)
-        venv.obs_rms.count = float(norm["count"])
-        model, card = load_agent(path, env=venv)
-        model.tensorboard_log = _tensorboard_dir(self.run_dir)
+        model, card = self.load_for_training(path)
         self.wall_s = float(card["wall_s"])
         self.continued_from = {"agent": path.name, "weights_sha256": card["weights_sha256"],
                                "steps": card["steps"], "wall_s": card["wall_s"]}
         same = (card.get("env_kwargs", {}) == self.env_kwargs
                 and list(card["evaluation"]["seeds"]) == list(self.eval_seeds))
-        # the card's curve up to the agent, where it was measured as this run measures
         self.history = [r for r in card["evaluations"] if r["steps"] < card["steps"]] if same else []
         if self.history:
             self.zero = {"ise": self.history[0]["zero_input_ise"],
@@ -260,6 +249,24 @@ class Trainer:
         else:
             self.zero = evaluate(ZeroInput(), self.env_id, self.eval_seeds, self.env_kwargs)
         return model, card, same
+
+    def load_for_training(self, path: str | Path):
+        """(model, card) of the agent at ``path`` (zip + card) on this run's training envs:
+        its weights, optimiser states, entropy coefficient and step count (the zip) and its
+        observation normalisation statistics (the card), with an empty replay buffer."""
+        from stable_baselines3.common.vec_env import VecNormalize
+        path = Path(path)
+        card = json.loads(path.with_suffix(".json").read_text())
+        norm = card["obs_normalisation"]
+        venv = VecNormalize(self._venv(card["steps"]), norm_obs=True, norm_reward=False,
+                            clip_obs=norm["clip_obs"], gamma=card["hyper_parameters"]["gamma"],
+                            epsilon=norm["epsilon"])
+        venv.obs_rms.mean = np.asarray(norm["mean"], dtype=np.float64)
+        venv.obs_rms.var = np.asarray(norm["var"], dtype=np.float64)
+        venv.obs_rms.count = float(norm["count"])
+        model, card = load_agent(path, env=venv)
+        model.tensorboard_log = _tensorboard_dir(self.run_dir)
+        return model, card
 
     # -- cards ------------------------------------------------------------------------
     def _tick(self) -> None:
