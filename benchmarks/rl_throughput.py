@@ -22,7 +22,8 @@ training process and its workers (the figure to read on a shared, loaded machine
 wall time counts other processes' turns). Ends with ``name=value`` lines: the load
 average at the start and the end (``under_load=1`` when either is at least half the cpu
 count), every figure, and last the fastest setup over all robots (highest geometric mean
-of the SAC steps per wall second) and whether it is ``assm-train``'s default. About 7
+of the SAC steps per wall second), its margin over the next one and whether it is
+``assm-train``'s default. About 7
 minutes for the four robots (each builds its envs twice; the trunk's take the longest).
 """
 from __future__ import annotations
@@ -160,9 +161,11 @@ def main(argv=None) -> int:
                       f"{figs[1]:8.1f} cpu{extra}", flush=True)
     setups = [(v, t) for v in VEC_ENVS for t in THREADS]
     geo = {s: math.exp(np.mean([math.log(results[r][s][0]) for r in results])) for s in setups}
-    best = max(geo, key=geo.get)
+    best, second = sorted(geo, key=geo.get, reverse=True)[:2]
+    margin = geo[best] / geo[second] - 1
     print(f"\nfastest SAC setup (geometric mean over {len(results)} robot(s) of env steps per "
-          f"wall s): {_label(*best)}; assm-train's default: "
+          f"wall s): {_label(*best)}, {100 * margin:.0f}% ahead of {_label(*second)} (on a "
+          f"loaded machine two runs can disagree by more: compare runs); assm-train's default: "
           f"{_label(RUNTIME_DEFAULTS['vec_env'], RUNTIME_DEFAULTS['torch_threads'])}")
     end = os.getloadavg()[0]
     print(f"load_average_start={load:.2f}\nload_average_end={end:.2f}\n"
@@ -175,7 +178,7 @@ def main(argv=None) -> int:
                 print(f"{key}_updates_per_s={f[2]:.4g}")
     for s in setups:
         print(f"{s[0]}_t{s[1]}_geomean_sac_steps_per_s={geo[s]:.4g}")
-    print(f"best_vec_env={best[0]}\nbest_torch_threads={best[1]}\n"
+    print(f"best_vec_env={best[0]}\nbest_torch_threads={best[1]}\nbest_margin={margin:.3f}\n"
           f"default_follows_best={int(best == (RUNTIME_DEFAULTS['vec_env'], RUNTIME_DEFAULTS['torch_threads']))}")
     return 0
 

@@ -141,11 +141,10 @@ def test_assm_train_from_shipped(tmp_path, capsys):
     assert "already holds a run" in capsys.readouterr().err
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("robot", sorted(p.stem for p in AGENT.parent.glob("*.zip")))
 def test_every_shipped_agent_loads_for_training(robot, tmp_path):
     """Every shipped zip + card gives a model ready to train on: weights, optimiser states,
-    step count and normalisation statistics (the envs of each robot are built: minutes)."""
+    step count and normalisation statistics (18 s for the four on a loaded 2-core machine)."""
     shipped, card = load_agent(agent_path(robot))
     model, _ = Trainer(robot, tmp_path, subprocess=False).load_for_training(agent_path(robot))
     venv = model.get_env()

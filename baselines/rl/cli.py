@@ -63,10 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "checkpoint's or the agent's)")
     p.add_argument("--vec-env", choices=("dummy", "subproc"), default=RUNTIME_DEFAULTS["vec_env"],
                    help="step the envs in this process (dummy) or one worker process each "
-                        "(subproc); same training either way (default: %(default)s, the "
-                        "fastest in benchmarks/rl_throughput.py on a 2-core machine)")
+                        "(subproc); the same training either way (default: %(default)s; "
+                        "tied with dummy in benchmarks/rl_throughput.py on a loaded 2-core "
+                        "machine)")
     p.add_argument("--torch-threads", type=int, default=RUNTIME_DEFAULTS["torch_threads"],
-                   help="torch's threads for the updates (default: %(default)s)")
+                   help="torch's threads for the updates (default: %(default)s; 2 were 6-44 "
+                        "times slower in benchmarks/rl_throughput.py on a loaded 2-core machine)")
     p.add_argument("--run-dir", default=None, help="the run's folder (default: runs/rl/ROBOT)")
     p.add_argument("--eval-every", type=int, default=None,
                    help="env steps between held-out evaluations; default per robot: "

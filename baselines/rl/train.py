@@ -50,10 +50,11 @@ PPO_DEFAULTS = {"learning_rate": 3e-4, "n_steps": 1024, "batch_size": 256, "gamm
 N_ENVS = 2
 #: How ``assm-train`` runs, by default: where the envs are stepped (``"subproc"``: one worker
 #: process per env; ``"dummy"``: in the training process) and torch's thread count.
-#: Neither changes what is trained (same envs, data and updates). The fastest setup of
-#: ``benchmarks/rl_throughput.py`` on this project's 2-core machine, under load (load
-#: average 4.3 at its start, 8.4 at its end): SAC env steps per wall s, geometric mean of the four robots, 44.6
-#: (subproc, 1 thread), 36.7 (dummy, 1), 2.5 (subproc, 2), 2.1 (dummy, 2).
+#: Neither changes what is trained (same envs, data and updates). From two runs of
+#: ``benchmarks/rl_throughput.py`` on this project's 2-core machine under load (load average
+#: 4-8): SAC env steps per wall s, geometric mean of the four robots, subproc 44.6 / 31.7
+#: and dummy 36.7 / 35.9 with one torch thread (a tie: 4% for subproc over both runs, and
+#: subproc ahead on the trunk in both), 1.2-2.5 with two (README, "Training RL agents").
 RUNTIME_DEFAULTS = {"vec_env": "subproc", "torch_threads": 1}
 REWARD_FLOOR = -100.0
 EVAL_SEEDS = tuple(10 ** 6 + i for i in range(3))   # held out: training draws tracks from seed, seed + 1
