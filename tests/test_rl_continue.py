@@ -157,3 +157,17 @@ def test_every_shipped_agent_loads_for_training(robot, tmp_path):
                                       shipped.predict(x, deterministic=True)[0])
     finally:
         venv.close()
+
+
+def test_where_the_envs_run_does_not_change_training(tmp_path):
+    """``--vec-env dummy`` and ``subproc`` (the benchmark's choice) train the same agent."""
+    hyper = {"learning_starts": 300, "buffer_size": 1_000, "batch_size": 32,
+             "policy_kwargs": {"net_arch": [16, 16]}}
+    params = []
+    for subprocess in (False, True):
+        trainer = Trainer("pendulum", tmp_path / str(subprocess), seed=5, hyper=hyper,
+                          subprocess=subprocess, eval_seeds=SEEDS, env_kwargs=SHORT)
+        model = trainer.run(400, eval_every=10 ** 6, checkpoint_every=10 ** 6, progress=False)
+        assert model._n_updates == 50
+        params.append(_params(model))
+    np.testing.assert_array_equal(params[0], params[1])
