@@ -61,16 +61,29 @@ def test_too_few_steps_are_refused_before_any_work(tmp_path, capsys):
         main(["pendulum", "--from-shipped", "--run-dir", str(run_dir)])   # no --steps
 
 
+#: an earlier row of a card's curve, as if measured on the tests' tracks
+EARLIER = {"steps": 5_000, "wall_s": 1.0, "ise": 9.0, "normalised_ise": 0.1, "return": -1.0,
+           "zero_input_ise": 123.0, "zero_input_return": -50.0}
+
+
 @pytest.fixture(scope="module")
 def continued(tmp_path_factory):
-    """The shipped pendulum agent continued for 100 refill + 200 training steps, then resumed."""
-    run_dir = tmp_path_factory.mktemp("continued")
+    """The shipped pendulum agent continued for 100 refill + 200 training steps, then resumed.
+
+    Its card is rewritten to say it was evaluated on the tests' tracks, with an earlier
+    row (the zip, and so its SHA-256, is the shipped one): the run keeps that curve."""
+    run_dir, copy = tmp_path_factory.mktemp("continued"), tmp_path_factory.mktemp("agent")
     kw = dict(subprocess=False, eval_seeds=SEEDS, env_kwargs=SHORT, refill_steps=100)
     shipped, card = load_agent(AGENT)
     start = card["steps"]
+    agent = copy / AGENT.name
+    agent.write_bytes(AGENT.read_bytes())
+    card_here = {**card, "env_kwargs": SHORT, "evaluation": {**card["evaluation"], "seeds": list(SEEDS)},
+                 "evaluations": [EARLIER] + [r for r in card["evaluations"] if r["steps"] >= start]}
+    agent.with_suffix(".json").write_text(json.dumps(card_here))
     trainer = Trainer("pendulum", run_dir, **kw)
     t0 = time.perf_counter()
-    model = trainer.run(start + 300, from_agent=AGENT, eval_every=10 ** 6, progress=False)
+    model = trainer.run(start + 300, from_agent=agent, eval_every=10 ** 6, progress=False)
     wall = time.perf_counter() - t0
     state = {"n_updates": model._n_updates, "adam": _adam_steps(model), "params": _params(model),
              "final": json.loads((run_dir / "final.json").read_text()), "wall": wall,
@@ -87,8 +100,10 @@ def test_continuing_a_shipped_agent_starts_from_it(continued):
     # and normalisation (a fresh policy, or other statistics, would score otherwise)
     alone = evaluate(make_rl_controller("DoublePendulum-Random-v0"), "DoublePendulum-Random-v0",
                      SEEDS, SHORT)
-    assert s["history"][0]["steps"] == start
-    assert s["history"][0]["ise"] == pytest.approx(alone["ise"], rel=1e-9)
+    assert s["history"][0] == EARLIER                         # the card's curve goes on
+    assert s["history"][1]["steps"] == start
+    assert s["history"][1]["ise"] == pytest.approx(alone["ise"], rel=1e-9)
+    assert {r["zero_input_ise"] for r in s["history"]} == {123.0}   # read, not re-measured
     # the step count and the optimisers go on: 100 refill steps (no update), then one
     # update per 2 env steps
     final = s["final"]
