@@ -66,11 +66,13 @@ class Controller(ABC):
 
     ``reset(spec)`` starts an episode; ``act(obs, info)`` returns the input in the
     robot's physical units. ``privileged`` controllers receive the simulator in
-    ``spec.robot`` (and the leaderboard marks them).
+    ``spec.robot`` (and the leaderboard marks them). ``robots`` names the robots it
+    supports (``None``: any); the harness refuses an env of another robot at once.
     """
 
     name: str = "controller"
     privileged: bool = False
+    robots: tuple[str, ...] | None = None
 
     def reset(self, spec: EpisodeSpec) -> None:
         self.spec = spec

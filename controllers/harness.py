@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from assm_gym import metrics
+from assm_gym.envs.registry import ENVS
 from assm_gym.tasks import Task
 
 from .base import Controller, EpisodeSpec
@@ -64,14 +65,35 @@ class EpisodeResult:
         return SolveTimes(s["solve_ms_median"], s["solve_ms_mean"], s["solve_ms_p95"])
 
 
+def _check_supported(controller: Controller, env: gym.Env | str) -> None:
+    """Raise ``ValueError`` if ``controller.robots`` excludes the robot of ``env`` (an env,
+    or a registered id: then before the env is built)."""
+    robots = getattr(controller, "robots", None)
+    if robots is None:
+        return
+    if isinstance(env, str):
+        env_id = env
+        robot = ENVS.get(env.split("/", 1)[-1], (None,))[0]
+        if robot is None:  # not one of the suite's ids: gym.make says what is wrong
+            return
+    else:
+        env_id = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+        robot = env.unwrapped.robot.name
+    if robot not in robots:
+        raise ValueError(f"{type(controller).__name__} ({controller.name}) does not support the "
+                         f"{robot} of {env_id}; it supports: {', '.join(robots)}")
+
+
 def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0,
                 options: dict | None = None, env_kwargs: dict | None = None) -> EpisodeResult:
     """Run ``controller`` for one episode of ``env`` (an env or a registered id).
 
     The harness times every ``act()`` itself and computes every metric from the logged
     true tips and targets (never from rewards). An env given by id is built with
-    ``env_kwargs`` and closed afterwards.
+    ``env_kwargs`` and closed afterwards. A controller whose ``robots`` do not include the
+    env's robot raises ``ValueError`` before the episode starts.
     """
+    _check_supported(controller, env)
     own = isinstance(env, str)
     env_id = env if own else (env.spec.id if env.spec is not None else type(env.unwrapped).__name__)
     if own:

@@ -24,6 +24,9 @@ class QuasiStaticPD(Controller):
 
     name = "quasi-static-pd"
     privileged = True
+    # two static solves per control step: cheap on these, a Newton FE solve of seconds on
+    # the trunk (an episode would take hours)
+    robots = ("double_pendulum", "short_arm", "long_arm")
 
     def __init__(self, kp: float = 2.0, kd: float = 0.3, newton_iters: int = 2,
                  damping: float = 1e-2) -> None:

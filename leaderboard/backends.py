@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Iterable, Iterator
 
 from .grid import Job, run_job
+from .kernels import compile_kernels
 
 BACKENDS = ("local", "dask")
 
@@ -49,7 +50,14 @@ def run_dask(jobs: list[Job], scheduler: str) -> Iterator[tuple[Job, dict]]:
 
 def run(jobs: list[Job], backend: str = "local", n_jobs: int = 1,
         scheduler: str | None = None) -> Iterable[tuple[Job, dict]]:
-    """Dispatch to :func:`run_local` or :func:`run_dask`."""
+    """Dispatch to :func:`run_local` or :func:`run_dask`.
+
+    Local: the robots' numba kernels are compiled first, here, once, in this process
+    (:func:`~leaderboard.kernels.compile_kernels`), so that the workers load them from
+    numba's cache instead of each compiling them at the same time.
+    """
     if backend == "dask":
         return run_dask(jobs, scheduler)
+    if jobs:
+        compile_kernels(jobs)
     return run_local(jobs, n_jobs)

@@ -1,4 +1,10 @@
-"""``assm-leaderboard``: every entry on every track over seeds, cached, with tables and plots."""
+"""``assm-leaderboard``: every entry on every track over seeds, cached, with tables and plots.
+
+A run writes its output set into an untracked folder (``leaderboard/output/<mode>/``)
+as a whole and ends by comparing its episodes with the committed reference
+(``leaderboard/reference/``, :mod:`leaderboard.reference`), which only
+``--update-reference`` writes.
+"""
 from __future__ import annotations
 
 import argparse
@@ -11,42 +17,75 @@ import gymnasium as gym
 from tqdm import tqdm
 
 import assm_gym  # noqa: F401  (registers the env ids)
+from controllers.mpc import env_family
 
-from . import backends, plots, reports
+from . import backends, reference
 from .cache import EpisodeCache, atomic_write, code_version, episode_key
-from .entries import ENTRIES, FULL_SEEDS, NOISE, QUICK_ENVS, QUICK_SEEDS, default_envs
-from .grid import NOISE_LEVELS, build_jobs
+from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, NOISE, QUICK_ENVS, QUICK_SEEDS,
+                      RANDOM_ENVS, default_envs, generalisation_envs, robots_of)
+from .grid import NOISE_LEVELS, build_jobs, dropped_seeds
+from .outputs import MARKER, build_outputs, write_folder
 
-RESULTS = Path(__file__).parent / "results"
-FIGURES = "figures"
+OUTPUT = Path(__file__).resolve().parent / "output"
+CACHE = OUTPUT / "cache"
+MODES = ("quick", "full", "generalisation")
 
 _QUICK = textwrap.fill(", ".join(e.split("/")[-1] for e in QUICK_ENVS), 76,
-                       break_on_hyphens=False, initial_indent=" " * 11, subsequent_indent=" " * 11)
+                       break_on_hyphens=False, initial_indent=" " * 19, subsequent_indent=" " * 19)
+_RANDOM = ", ".join(e.split("/")[-1] for e in RANDOM_ENVS.values())
+_GEN = f"{GENERALISATION_SEEDS[0]}-{GENERALISATION_SEEDS[-1]}"
 EPILOG = f"""\
 modes:
-  --quick  every entry (but the slow ones: Entry.quick) on these envs, seeds {list(QUICK_SEEDS)}, full-length episodes, with and
-           without the paper's noise (what `make leaderboard` runs; minutes on 2 cores):
+  --quick          every entry (but the slow ones: Entry.quick) on these envs, seeds
+                   {list(QUICK_SEEDS)}, full-length episodes, with and without the paper's noise
+                   (what `make leaderboard` runs):
 {_QUICK}
-  --full   every entry on every env it runs on, seeds {list(FULL_SEEDS)}, both noise levels
-  neither  --envs (default: every env an entry runs on) x --seeds (default 0)
-  --envs/--controllers/--seeds given with a mode override the mode's choice.
+  --full           every entry on every track it runs on, seeds {list(FULL_SEEDS)}, both noise
+                   levels, and the generalisation grid
+  --generalisation the generalisation grid alone: every entry on seeds {_GEN} of each
+                   robot's random-target env ({_RANDOM}),
+                   where it runs on a track of that robot of the same task family
+  neither          --envs (default: every track an entry runs on) x --seeds (default 0)
+  --envs/--controllers/--seeds given with a mode override the mode's choice. Without
+  noise a fixed track gives the same episode for every seed: it runs its first seed
+  only, and the run says which seeds it dropped (stderr and the header of leaderboard.md).
+  A controller named in --controllers that does not run on a robot of --envs fails at
+  once, listing the robots and envs it runs on.
 
 noise: "none" and "paper": the paper's feedback-noise bound per env
   ({', '.join(f"{k.split('/')[-1]} {v:g}" for k, v in NOISE.items())}, workspace units;
   the env widens the tube by the bound); "paper" runs only on those envs.
 
-cache: every finished episode is stored in --cache (default OUT/cache) under a key of
-  (entry, env id, seed, noise, --max-steps, code version, model files); a rerun skips
-  stored episodes and an interrupted run (Ctrl-C) resumes. Failed episodes are stored
-  too (status column); --retry-failed runs them again.
+outputs (OUT, default leaderboard/output/MODE/, MODE one of {', '.join(MODES)}, custom;
+  untracked): the whole set is drawn in memory, written into a temporary sibling
+  folder and renamed into place after the grid has finished, so an interrupt never
+  mixes two runs (OUT is replaced as a whole: it must be new, empty or an earlier output)
+  episodes.csv      one row per episode (metrics of the harness, relative ISE against
+                    the aSSM MPC and zero input, status and error)
+  leaderboard.csv   per (env, noise, controller): median, q25, q75 over seeds
+  leaderboard.md    a table per track, controllers ranked by median ISE, and a table per
+                    robot of the generalisation grid, ranked by median ISE relative to the aSSM
+  figures/*.png     per track: paths (target, tube, obstacles), z(t) (3-D trunk tracks),
+                    relative-ISE bars, Pareto plot of median solve time against ISE; per
+                    robot of the generalisation grid: boxes of the relative ISE per seed
+  reproduction.txt  the reproduction verdict (also printed last)
 
-outputs in OUT (each written atomically, 0644, after the grid has finished):
-  episodes.csv     one row per episode (metrics of the harness, relative ISE against
-                   the aSSM MPC and zero input, status and error)
-  leaderboard.csv  per (env, noise, controller): median, q25, q75 over seeds
-  leaderboard.md   a table per track, controllers ranked by median ISE
-  figures/*.png    per track: paths (target, tube, obstacles), z(t) (3-D trunk tracks),
-                   relative-ISE bars, Pareto plot of mean solve time against ISE
+reference: leaderboard/reference/quick/ and full/ are the committed output sets of
+  --quick and --full. A run only reads them: it ends by comparing the episodes it shares
+  with the reference of its mode (full for --generalisation and custom runs) on
+  {', '.join(reference.COMPARED)} and the status, and prints "reproduced" or the table
+  cells that differ by more than --rtol. --update-reference (with --quick or --full,
+  nothing narrowed) also writes this run's set as the new reference, to be committed:
+      assm-leaderboard --full --n-jobs 2 --update-reference
+      assm-leaderboard --quick --n-jobs 2 --update-reference   (from the cache: seconds)
+
+cache: every finished episode is stored in --cache (default leaderboard/output/cache/,
+  shared by every mode) under a key of (entry, env id, seed, noise, --max-steps, code
+  version, model files); a rerun skips stored episodes and an interrupted run (Ctrl-C)
+  resumes. Failed episodes are stored too (status column); --retry-failed runs them again.
+
+kernels: before the local workers start, the robots' numba kernels are compiled once in
+  the main process (a first run: tens of seconds per robot; numba caches them on disk).
 
 entries: {', '.join(ENTRIES)} (leaderboard/entries.py)
 """
@@ -56,33 +95,53 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="assm-leaderboard", epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Run every leaderboard entry on the tracking envs through the episode "
-                    "harness, over seeds and feedback-noise levels, and write tables and "
-                    "figures.")
+                    "harness, over seeds and feedback-noise levels, write tables and "
+                    "figures, and compare them with the committed reference.")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="the quick subset (see below)")
-    mode.add_argument("--full", action="store_true", help="the whole grid over several seeds")
+    mode.add_argument("--full", action="store_true",
+                      help="the whole grid over several seeds, with the generalisation grid")
+    mode.add_argument("--generalisation", action="store_true",
+                      help=f"the generalisation grid alone: seeds {_GEN} of each robot's "
+                           "random-target env")
     p.add_argument("--envs", nargs="+", metavar="ID",
-                   help="env ids, with or without the 'assm_gym/' prefix")
+                   help="env ids, with or without the 'assm_gym/' prefix (default: the mode's)")
     p.add_argument("--controllers", nargs="+", metavar="NAME",
-                   help=f"entry names (default: all of {', '.join(ENTRIES)})")
-    p.add_argument("--seeds", type=int, nargs="+", metavar="S", help="episode seeds (>= 0)")
+                   help=f"entry names (default: all of {', '.join(ENTRIES)}; --quick: the "
+                        "quick ones)")
+    p.add_argument("--seeds", type=int, nargs="+", metavar="S",
+                   help="episode seeds, >= 0 (default: the mode's; neither mode: 0)")
     p.add_argument("--noise", nargs="+", choices=NOISE_LEVELS, default=list(NOISE_LEVELS),
                    help="feedback-noise levels (default: both)")
     p.add_argument("--max-steps", type=int, metavar="N",
                    help="truncate every episode after N control steps (smoke runs; "
-                        "the scores then cover the first N steps only)")
+                        "the scores then cover the first N steps only; default: none)")
     p.add_argument("--n-jobs", type=int, default=1,
-                   help="parallel episodes of the local backend (joblib processes; -1: all cores)")
+                   help="parallel episodes of the local backend (joblib processes; -1: all "
+                        "cores; default: 1)")
     p.add_argument("--backend", choices=backends.BACKENDS, default="local",
                    help="local processes (default) or a Dask distributed cluster")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="the Dask scheduler's address (e.g. tcp://host:8786), with --backend dask")
-    p.add_argument("--out", type=Path, default=RESULTS,
-                   help="output folder (default: leaderboard/results/ of the package)")
-    p.add_argument("--cache", type=Path, help="episode cache folder (default OUT/cache)")
+                   help="the Dask scheduler's address (e.g. tcp://host:8786), with --backend "
+                        "dask (default: none)")
+    p.add_argument("--out", type=Path,
+                   help="output folder, replaced as a whole (default: leaderboard/output/MODE "
+                        "of the package)")
+    p.add_argument("--cache", type=Path, default=CACHE,
+                   help="episode cache folder (default: leaderboard/output/cache of the package)")
     p.add_argument("--retry-failed", action="store_true",
                    help="run again the stored episodes that failed (status error or diverged)")
+    p.add_argument("--rtol", type=float, default=reference.DEFAULT_RTOL,
+                   help="relative tolerance of the reproduction check "
+                        f"(default: {reference.DEFAULT_RTOL:g})")
+    p.add_argument("--update-reference", action="store_true",
+                   help="also write this run's output set as the committed reference of its "
+                        "mode (--quick or --full, nothing narrowed; default: off)")
     return p
+
+
+def _mode(args) -> str:
+    return next((m for m in MODES if getattr(args, m)), "custom")
 
 
 def _env_ids(parser, names) -> list[str]:
@@ -105,10 +164,65 @@ def _check_writable(parser, folder: Path, what: str) -> None:
         parser.error(f"cannot write the {what} folder {folder}: {exc.strerror or exc}")
 
 
+def _check_out(parser, out: Path) -> None:
+    """OUT is replaced as a whole: refuse the reference, a file, or a folder with other
+    content than an earlier output set."""
+    if out.resolve().is_relative_to(reference.REFERENCE):
+        parser.error(f"--out {out} is inside the reference ({reference.REFERENCE}), which runs "
+                     "only read; --update-reference writes it")
+    if out.exists() and not out.is_dir():
+        parser.error(f"--out {out} is a file")
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
+        parser.error(f"--out {out} holds files but no {MARKER}: it is replaced as a whole, so "
+                     "give a new, empty or earlier output folder")
+    _check_writable(parser, out.parent, "output")
+
+
+def _plan(args, entries) -> list[tuple[list[str], list[int]]]:
+    """The grid's parts, each (env ids, seeds): the mode's, narrowed by --envs/--seeds."""
+    envs = args.envs
+    randoms = set(RANDOM_ENVS.values())
+    if args.quick:
+        parts = [(envs or list(QUICK_ENVS), list(QUICK_SEEDS))]
+    elif args.full:
+        tracks = [e for e in envs if e not in randoms] if envs else default_envs(entries)
+        gens = [e for e in envs if e in randoms] if envs else generalisation_envs(entries)
+        parts = [(tracks, list(FULL_SEEDS)), (gens, list(GENERALISATION_SEEDS))]
+    elif args.generalisation:
+        parts = [(envs or generalisation_envs(entries), list(GENERALISATION_SEEDS))]
+    else:
+        parts = [(envs or default_envs(entries), [0])]
+    seeds = list(dict.fromkeys(args.seeds)) if args.seeds else None
+    return [(e, seeds or s) for e, s in parts if e]
+
+
+def _check_pairs(parser, entries, envs) -> list[str]:
+    """With both --controllers and --envs named: a controller that runs on no env of a
+    requested env's robot fails at once (listing what it runs on); one that runs on the
+    robot but not on a requested env is skipped there with a note (returned)."""
+    notes = []
+    for entry in entries:
+        own = list(entry.envs) + generalisation_envs([entry])
+        robots = robots_of(entry)
+        bad = list(dict.fromkeys(env_family(e)[0] for e in envs if env_family(e)[0] not in robots))
+        if bad:
+            parser.error(f"{entry.name} does not run on the {', '.join(bad)}; it runs on the "
+                         f"{', '.join(robots)}: {', '.join(e.split('/')[-1] for e in own)}")
+        skipped = [e.split("/")[-1] for e in envs if not entry.runs_on(e)]
+        if skipped:
+            notes.append(f"note: {entry.name} does not run on {', '.join(skipped)} (it runs on "
+                         f"{', '.join(e.split('/')[-1] for e in own)})")
+    return notes
+
+
 def _arguments(argv):
-    """Parse and check every argument; fails (exit 2) before any episode runs."""
+    """Parse and check every argument; fails (exit 2) before any episode runs.
+
+    Returns (args, jobs, notes): ``notes`` are the lines that say what the grid left out
+    (dropped seeds, skipped envs), printed now and kept for the header."""
     parser = _parser()
     args = parser.parse_args(argv)
+    mode = _mode(args)
     if args.controllers:
         unknown = [n for n in args.controllers if n not in ENTRIES]
         if unknown:
@@ -116,16 +230,22 @@ def _arguments(argv):
     default = [n for n, e in ENTRIES.items() if e.quick or not args.quick]
     entries = [ENTRIES[n] for n in dict.fromkeys(args.controllers or default)]
     if args.envs:
-        envs = _env_ids(parser, args.envs)
-    else:
-        envs = list(QUICK_ENVS) if args.quick else default_envs(entries)
-    seeds = args.seeds or list(FULL_SEEDS if args.full else QUICK_SEEDS if args.quick else [0])
-    if any(s < 0 for s in seeds):
-        parser.error(f"seeds must be >= 0, got {seeds}")
+        args.envs = _env_ids(parser, args.envs)
+    if args.seeds and any(s < 0 for s in args.seeds):
+        parser.error(f"seeds must be >= 0, got {args.seeds}")
     if args.n_jobs == 0 or args.n_jobs < -1:
         parser.error(f"--n-jobs must be >= 1 (or -1 for all cores), got {args.n_jobs}")
     if args.max_steps is not None and args.max_steps < 1:
         parser.error(f"--max-steps must be >= 1, got {args.max_steps}")
+    if not args.rtol >= 0:
+        parser.error(f"--rtol must be >= 0, got {args.rtol}")
+    if args.update_reference:
+        narrowed = [o for o, v in (("--envs", args.envs), ("--controllers", args.controllers),
+                                   ("--seeds", args.seeds), ("--max-steps", args.max_steps),
+                                   ("--noise", set(args.noise) != set(NOISE_LEVELS))) if v]
+        if mode not in ("quick", "full") or narrowed:
+            parser.error("--update-reference writes the reference of --quick or --full from "
+                         "its whole grid" + (f"; not with {', '.join(narrowed)}" if narrowed else ""))
     if args.backend == "dask":
         if not args.scheduler:
             parser.error("--backend dask needs --scheduler ADDRESS")
@@ -139,17 +259,32 @@ def _arguments(argv):
             parser.error(f"cannot reach the Dask scheduler {args.scheduler!r}: {exc}")
     elif args.scheduler:
         parser.error("--scheduler is for --backend dask")
-    args.cache = args.cache or args.out / "cache"
-    _check_writable(parser, args.out, "output")
+    notes = _check_pairs(parser, entries, args.envs) if args.controllers and args.envs else []
+    args.out = args.out or OUTPUT / mode
+    _check_out(parser, args.out)
     _check_writable(parser, args.cache, "cache")
-    jobs = build_jobs(entries, envs, list(dict.fromkeys(seeds)), args.noise, args.max_steps)
+    if args.update_reference:
+        _check_writable(parser, reference.folder_for(mode).parent, "reference")
+    jobs, plan = [], _plan(args, entries)
+    for envs, seeds in plan:
+        jobs += build_jobs(entries, envs, seeds, args.noise, args.max_steps)
+    jobs = list(dict.fromkeys(jobs))
     if not jobs:
+        envs = [e.split("/")[-1] for part, _ in plan for e in part]
         parser.error(f"no episode to run: none of {[e.name for e in entries]} runs on "
-                     f"{[e.split('/')[-1] for e in envs]} (see leaderboard/entries.py)")
-    idle = [e.split("/")[-1] for e in envs if not any(j.env_id == e for j in jobs)]
+                     f"{envs} (see leaderboard/entries.py)")
+    ran = {j.env_id for j in jobs}
+    idle = [e.split("/")[-1] for part, _ in plan for e in part if e not in ran]
     if idle:
-        print(f"note: no selected controller runs on {idle}", file=sys.stderr)
-    return args, jobs
+        notes.append(f"note: no selected controller runs on {idle}")
+    for envs, seeds in plan:
+        for env_id, lost in dropped_seeds([e for e in envs if e in ran], seeds, args.noise).items():
+            notes.append(f"note: seed{'s' if len(lost) > 1 else ''} {', '.join(map(str, lost))} "
+                         f"dropped on {env_id.split('/')[-1]} without noise: a fixed track "
+                         f"without noise repeats the same episode, seed {seeds[0]} stands for all")
+    for note in notes:
+        print(note, file=sys.stderr)
+    return args, jobs, notes
 
 
 def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=None,
@@ -165,9 +300,10 @@ def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=Non
     todo = [j for j in keyed if j.key not in records]
     print(f"{len(keyed)} episodes: {len(keyed) - len(todo)} stored in {cache.folder}, "
           f"{len(todo)} to run", file=sys.stderr)
+    finished = backends.run(todo, backend, n_jobs, scheduler)  # compiles the kernels first
     bar = tqdm(total=len(keyed), initial=len(keyed) - len(todo), desc="episodes", unit="ep")
     try:
-        for job, record in backends.run(todo, backend, n_jobs, scheduler):
+        for job, record in finished:
             cache.put(job, record)
             records[job.key] = record
             bar.set_postfix_str(f"{job.entry.name} {job.env_id.split('/')[-1]}: "
@@ -178,66 +314,21 @@ def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=Non
     return [records[j.key] for j in keyed]
 
 
-def _figures(records, cells) -> tuple[dict[str, bytes], dict[str, list[tuple[str, str]]]]:
-    """Every PNG: (path relative to OUT -> bytes, env id -> [(label, path)])."""
-    palette = plots.colors(r["row"]["controller"] for r in records)
-    pngs: dict[str, bytes] = {}
-    links: dict[str, list[tuple[str, str]]] = {}
-
-    def put(env_id, label, name, data):
-        pngs[f"{FIGURES}/{name}"] = data
-        links.setdefault(env_id, []).append((label, f"{FIGURES}/{name}"))
-
-    for env_id, noise in dict.fromkeys((r["row"]["env_id"], r["row"]["noise"]) for r in records):
-        short = env_id.split("/")[-1]
-        first: dict[str, dict] = {}  # per controller, its lowest seed that has a path
-        for r in sorted(records, key=lambda r: r["row"]["seed"]):
-            row = r["row"]
-            if row["env_id"] == env_id and row["noise"] == noise and r["tips"] is not None:
-                first.setdefault(row["controller"], r)
-        if not first:
-            continue
-        shown = list(first.values())
-        suffix = "" if noise == "none" else f"-{noise}-noise"
-        put(env_id, "paths" + suffix.replace("-", " "), f"{short}-paths{suffix}.png",
-            plots.paths(env_id, noise, shown, palette))
-        if shown[0]["task"].robot == "trunk" and shown[0]["tips"].shape[1] == 3:
-            put(env_id, "z(t)" + suffix.replace("-", " "), f"{short}-z{suffix}.png",
-                plots.z_of_t(env_id, noise, shown, palette))
-    for env_id in dict.fromkeys(c["env_id"] for c in cells):
-        cs = [c for c in cells if c["env_id"] == env_id]
-        short = env_id.split("/")[-1]
-        units = next((r["task"].units for r in records
-                      if r["row"]["env_id"] == env_id and r["task"] is not None), "")
-        put(env_id, "relative ISE", f"{short}-relative-ise.png", plots.relative_bars(env_id, cs, palette))
-        put(env_id, "Pareto", f"{short}-pareto.png", plots.pareto(env_id, cs, palette, units))
-    return pngs, links
-
-
-def write_outputs(records: list[dict], out: Path, header: str = "") -> list[Path]:
-    """episodes.csv, leaderboard.csv, leaderboard.md and figures/ in ``out``.
-
-    Everything is drawn first and written only then (each file atomically), and PNGs of
-    earlier runs that this run does not draw are removed, so the set stays consistent.
-    """
-    rows = reports.add_relative_ise([dict(r["row"]) for r in records])
-    cells = reports.aggregate(rows)
-    files, links = _figures(records, cells)
-    units = {r["row"]["env_id"]: r["task"].units for r in records if r["task"] is not None}
-    files["episodes.csv"] = reports.to_csv(rows, reports.episode_columns(rows)).encode()
-    files["leaderboard.csv"] = reports.to_csv(cells, reports.cell_columns(cells)).encode()
-    files["leaderboard.md"] = reports.to_markdown(cells, units, links, header).encode()
-    for name, data in files.items():
-        atomic_write(out / name, data)
-    written = {out / name for name in files}
-    if (out / FIGURES).is_dir():
-        for stale in set((out / FIGURES).glob("*.png")) - written:
-            stale.unlink()
-    return sorted(written)
+def _header(args, jobs, notes, argv) -> str:
+    seeds = sorted({j.seed for j in jobs})
+    lines = [f"Grid ({_mode(args)}): {len(jobs)} episodes, seeds {seeds}, noise "
+             f"{sorted({j.noise for j in jobs})}"
+             + (f", truncated at {jobs[0].max_steps} steps" if jobs[0].max_steps else "")
+             + f"; code version `{code_version()}`. Command: `assm-leaderboard "
+             + " ".join(str(a) for a in (argv if argv is not None else sys.argv[1:])) + "`."]
+    for note in notes:
+        text = note.removeprefix("note: ").rstrip(".")
+        lines.append(text[:1].upper() + text[1:] + ".")
+    return "\n\n".join(lines)
 
 
 def main(argv=None) -> int:
-    args, jobs = _arguments(argv)
+    args, jobs, notes = _arguments(argv)
     cache = EpisodeCache(args.cache)
     try:
         records = run_grid(jobs, cache, args.backend, args.n_jobs, args.scheduler, args.retry_failed)
@@ -245,18 +336,24 @@ def main(argv=None) -> int:
         print(f"\ninterrupted: finished episodes are stored in {cache.folder}; rerun the same "
               "command to resume", file=sys.stderr)
         return 130
-    seeds = sorted({j.seed for j in jobs})
-    header = (f"Grid: {len(jobs)} episodes, seeds {seeds}, noise {sorted({j.noise for j in jobs})}"
-              + (f", truncated at {jobs[0].max_steps} steps" if jobs[0].max_steps else "")
-              + f"; code version `{code_version()}`. Command: `assm-leaderboard "
-              + " ".join(argv if argv is not None else sys.argv[1:]) + "`.")
-    written = write_outputs(records, args.out, header)
-    failed = [r["row"] for r in records if r["row"]["status"] != "ok"]
-    print((args.out / "leaderboard.md").read_text())
-    for row in failed:
-        print(f"failed: {row['controller']} on {row['env_id']} seed {row['seed']} noise "
-              f"{row['noise']}: {row['status']} ({row['error']})", file=sys.stderr)
+    mode = _mode(args)
+    files = build_outputs(records, _header(args, jobs, notes, argv))
+    rows = reference.read_rows(files["episodes.csv"])
+    verdict = reference.compare(rows, reference.folder_for(mode), args.rtol, code_version())
+    written = write_folder(args.out, {**files, "reproduction.txt": (verdict.text + "\n").encode()})
+    print(files[MARKER].decode())
+    for r in records:
+        row = r["row"]
+        if row["status"] != "ok":
+            print(f"failed: {row['controller']} on {row['env_id']} seed {row['seed']} noise "
+                  f"{row['noise']}: {row['status']} ({row['error']})", file=sys.stderr)
     print(f"wrote {len(written)} files in {args.out}", file=sys.stderr)
+    if args.update_reference:
+        folder = reference.folder_for(mode)
+        write_folder(folder, files)
+        print(f"updated the reference {folder} with this run's {len(files)} files (commit it); "
+              "the check below compares with the reference this run replaced", file=sys.stderr)
+    print(verdict.text)
     return 0
 
 

@@ -1,16 +1,25 @@
-"""The table of leaderboard entries, the paper's feedback noise per env, and ``--quick``.
+"""The table of leaderboard entries, the paper's feedback noise per env, ``--quick`` and
+the generalisation grid.
 
 An :class:`Entry` is one competitor: a name, a factory ``factory(env_id) -> Controller``
 (called inside the worker, so the controller itself need not pickle), the env ids it
 runs on, whether it reads the simulator, its training budget and a family label.
 Adding a competitor is one line in :data:`ENTRIES`.
+
+The generalisation grid runs every entry on its robots' random-target envs
+(``*-Random-v0``, :data:`RANDOM_ENVS`) over :data:`GENERALISATION_SEEDS`: an entry runs
+on a robot's random env where it runs on a track of that robot of the same task family
+(:func:`controllers.mpc.env_family`; so the 4D aSSM, a planar-only entry, does not run
+on the trunk's 3-D random tracks).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Callable
 
+from assm_gym.envs.registry import ENVS
 from baselines.koopman import MODELS as KOOPMAN_MODELS
 from baselines.koopman import koopman_lqr, koopman_mpc
 from baselines.tpwl import MODELS as TPWL_MODELS
@@ -62,6 +71,11 @@ class Entry:
     family: str = "baseline"
     models: Callable[[str], list[Path]] | None = None
     quick: bool = True
+
+    def runs_on(self, env_id: str) -> bool:
+        """Whether the entry runs on ``env_id``: one of its tracks or one of its robots'
+        random-target envs (:func:`generalisation_envs`)."""
+        return env_id in self.envs or env_id in generalisation_envs([self])
 
     def budget_for(self, env_id: str) -> str:
         """The training budget in words for ``env_id`` ("" if nothing was trained)."""
@@ -152,6 +166,34 @@ QUICK_ENVS = ("assm_gym/DoublePendulum-Track-v0", "assm_gym/ShortArm-Trifolium-v
               "assm_gym/Trunk-PacmanObstacles-v0")
 QUICK_SEEDS = (0,)
 FULL_SEEDS = (0, 1, 2, 3, 4)
+# the generalisation grid's test seeds: disjoint from the MPC sweep's training tracks (task
+# seeds 101, 102, ...; benchmarks/mpc_sweep.py) and the RL agents' held-out evaluation
+# seeds (10**6 + i; baselines/rl/train.py)
+GENERALISATION_SEEDS = tuple(range(200, 210))
+# robot -> its random-target env (the registry's ``*-Random-v0`` ids), a new track per seed
+RANDOM_ENVS: dict[str, str] = {robot: f"assm_gym/{key}" for key, (robot, _, _) in ENVS.items()
+                               if key.endswith("-Random-v0")}
+
+
+@lru_cache(maxsize=None)
+def _family(env_id: str) -> tuple[str, str]:
+    return env_family(env_id)
+
+
+def generalisation_envs(entries=None) -> list[str]:
+    """The random-target envs the ``entries`` (default: all) run on, in table order: a
+    robot's ``*-Random-v0`` where the entry runs on a track of that robot and of the
+    same task family."""
+    out: dict[str, None] = {}
+    for entry in (entries or ENTRIES.values()):
+        own = {_family(e) for e in entry.envs}
+        out.update(dict.fromkeys(e for e in RANDOM_ENVS.values() if _family(e) in own))
+    return list(out)
+
+
+def robots_of(entry: Entry) -> list[str]:
+    """The robots an entry runs on (those of its tracks), in table order."""
+    return list(dict.fromkeys(_family(e)[0] for e in entry.envs))
 
 
 def make_controller(name: str, env_id: str) -> Controller:

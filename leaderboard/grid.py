@@ -47,22 +47,38 @@ def _randomized(env_id: str) -> bool:
     return make_task(ENVS[env_id.split("/", 1)[1]][1]).randomized
 
 
+def seeds_run(env_id: str, noise: str, seeds) -> list[int]:
+    """The seeds that run on ``env_id`` at ``noise``: all of them, but only the first on a
+    fixed track without noise (every seed would repeat the same deterministic episode)."""
+    seeds = [int(s) for s in seeds]
+    return seeds[:1] if noise == "none" and not _randomized(env_id) else seeds
+
+
+def dropped_seeds(envs, seeds, noise_levels=NOISE_LEVELS) -> dict[str, list[int]]:
+    """env id -> the requested seeds that :func:`build_jobs` does not run there without
+    noise (a fixed track: its first seed stands for all); only envs that drop some."""
+    if "none" not in noise_levels:
+        return {}
+    out = {e: [int(s) for s in seeds if int(s) not in seeds_run(e, "none", seeds)] for e in envs}
+    return {e: d for e, d in out.items() if d}
+
+
 def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None) -> list[Job]:
-    """Every (entry, env, seed, noise) with env in the entry's envs; the paper's noise
-    only where :data:`NOISE` has a bound for the env; a noise-free fixed track runs its
-    first seed only (every seed would repeat the same deterministic episode)."""
+    """Every (entry, env, seed, noise) with the entry running on the env
+    (:meth:`Entry.runs_on`); the paper's noise only where :data:`NOISE` has a bound for
+    the env; a noise-free fixed track runs its first seed only (:func:`seeds_run`;
+    :func:`dropped_seeds` says which seeds that drops)."""
     jobs = []
     for env_id in envs:
         for entry in entries:
-            if env_id not in entry.envs:
+            if not entry.runs_on(env_id):
                 continue
             for noise in noise_levels:
                 if noise == "paper" and env_id not in NOISE:
                     continue
                 bound = NOISE[env_id] if noise == "paper" else 0.0
-                # without noise a fixed track gives the same episode for every seed
-                run = seeds[:1] if noise == "none" and not _randomized(env_id) else seeds
-                jobs += [Job(entry, env_id, int(s), noise, bound, max_steps) for s in run]
+                jobs += [Job(entry, env_id, s, noise, bound, max_steps)
+                         for s in seeds_run(env_id, noise, seeds)]
     return jobs
 
 

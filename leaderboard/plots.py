@@ -1,9 +1,13 @@
 """The paper's figures as PNGs, per track: the tip paths with the target, obstacles and
 tube (3-D view and top view for the 3-D tracks), z(t) for the 3-D trunk tracks, bars of
-the relative ISE and a Pareto plot of mean solve time against ISE.
+the relative ISE, a Pareto plot of the median solve time against ISE (the tables'
+statistics) and, per robot of the generalisation grid, boxes of the relative ISE over
+the test seeds.
 
 Each function returns PNG bytes (matplotlib's object API with the Agg canvas, no global
-state), so the caller writes them atomically.
+state), so the caller writes them atomically. Every controller has one colour in every
+figure (:func:`colors`); legends sit outside the axes, points carry no text beside
+them and the bars' value labels stand vertically, so no label overlaps another.
 """
 from __future__ import annotations
 
@@ -21,10 +25,23 @@ TUBE = "0.85"
 OBSTACLE = "tab:red"
 
 
-def colors(names) -> dict[str, str]:
-    """A fixed colour per controller name (the same in every figure)."""
-    palette = [f"C{i}" for i in range(10)] + ["tab:olive", "tab:cyan", "k", "navy", "maroon"]
-    return {n: palette[i % len(palette)] for i, n in enumerate(sorted(set(names)))}
+# distinct colours: matplotlib's ten, then five darker ones (none black: the target is)
+PALETTE = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8", "C9",
+           "#393b79", "#8c6d31", "#843c39", "#7b4173", "#637939")
+
+
+def colors(names, known=()) -> dict[str, str]:
+    """A fixed colour per controller name: a name of ``known`` (the entries' table order)
+    gets the colour of its place there, in every figure of every run; other names get
+    the colours after those, in sorted order."""
+    known = list(dict.fromkeys(known))
+    order = known + sorted(set(names) - set(known))
+    return {n: PALETTE[i % len(PALETTE)] for i, n in enumerate(order)}
+
+
+def _legend_right(ax, **kw) -> None:
+    """The axes' legend outside, right of the axes (it never covers the data)."""
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0, **kw)
 
 
 def _png(fig: Figure) -> bytes:
@@ -113,7 +130,7 @@ def paths(env_id: str, noise: str, records: list[dict], palette: dict[str, str])
             ax.plot(*r["tips"][-1, :2], "o", color=palette[r["row"]["controller"]], ms=3)
         ax.set(xlabel=f"x [{units}]", ylabel=f"y [{units}]", title="top view (x-y)")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.legend(fontsize=8, loc="best")
+        _legend_right(ax)
     else:
         ax = fig.add_subplot(1, 2, 1)
         _tube_disks(ax, track, tube, 0, 1)
@@ -124,7 +141,6 @@ def paths(env_id: str, noise: str, records: list[dict], palette: dict[str, str])
             ax.plot(*r["tips"][-1, :2], "o", color=palette[r["row"]["controller"]], ms=3)
         ax.set(xlabel=f"$w_1$ [{units}]", ylabel=f"$w_2$ [{units}]")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.legend(fontsize=8, loc="best")
         ax = fig.add_subplot(1, 2, 2)
         top = 0.0
         for r in records:
@@ -134,7 +150,10 @@ def paths(env_id: str, noise: str, records: list[dict], palette: dict[str, str])
         ax.set_ylim(bottom=1e-4 * max(top, tube))
         ax.axhline(tube, color="0.5", ls=":", label="tube radius")
         ax.set(xlabel="t [s]", ylabel=f"|z - Gamma| [{units}]", title="tracking error")
-        ax.legend(fontsize=8)
+        handles = fig.axes[0].get_legend_handles_labels()
+        extra = ax.get_legend_handles_labels()
+        ax.legend(handles[0] + extra[0], handles[1] + extra[1], fontsize=8, loc="upper left",
+                  bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     return _png(fig)
 
 
@@ -150,7 +169,7 @@ def z_of_t(env_id: str, noise: str, records: list[dict], palette: dict[str, str]
                 label=r["row"]["controller"])
     ax.set(xlabel="t [s]", ylabel=f"z [{task.units}]",
            title=f"{_short(env_id)}: z(t)" + ("" if noise == "none" else f" (noise: {noise})"))
-    ax.legend(fontsize=8, ncol=2)
+    _legend_right(ax)
     return _png(fig)
 
 
@@ -179,8 +198,10 @@ def relative_bars(env_id: str, cells: list[dict], palette: dict[str, str]) -> by
             ax.bar(i + (k - (len(noises) - 1) / 2) * width, med, width * 0.95,
                    yerr=[[med - lo], [hi - med]], capsize=3, color=palette[name],
                    hatch="//" if noise != "none" else None, edgecolor="k", lw=0.5)
-            ax.annotate(f"{med:.3g}", (i + (k - (len(noises) - 1) / 2) * width, med),
-                        ha="center", va="bottom", fontsize=7)
+            # vertical, above the bar's whisker: neighbouring labels cannot overlap
+            ax.annotate(f"{med:.3g}", (i + (k - (len(noises) - 1) / 2) * width, hi),
+                        xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
+                        rotation=90, fontsize=7)
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
     values = [c[f"{column}_median"] for c in cells if _finite(c[f"{column}_median"])]
     if values and min(values) > 0 and max(values) / min(values) > 20:
@@ -194,26 +215,67 @@ def relative_bars(env_id: str, cells: list[dict], palette: dict[str, str]) -> by
 
 
 def pareto(env_id: str, cells: list[dict], palette: dict[str, str], units: str) -> bytes:
-    """Mean solve time of ``act()`` against ISE (medians over seeds), per controller."""
-    fig = Figure(figsize=(6.5, 4.5))
+    """Median solve time of ``act()`` against ISE per controller: per episode the median
+    over its steps, then the median over seeds, as the tables give both. Each controller
+    is one colour, named in the legend (no labels beside the points)."""
+    fig = Figure(figsize=(8.0, 4.5))
     ax = fig.add_subplot()
+    named = set()
     for c in cells:
-        x, y = c["solve_ms_mean_median"], c["ise_median"]
+        x, y = c["solve_ms_median_median"], c["ise_median"]
         if not (_finite(x) and _finite(y)) or x <= 0 or y <= 0:
             continue
+        name = c["controller"]
         marker = "o" if c["noise"] == "none" else "^"
-        ax.scatter(x, y, color=palette[c["controller"]], marker=marker, s=45, zorder=3)
-        noisy = c["noise"] != "none"  # labelled below its marker, the noise-free one above
-        ax.annotate(c["controller"] + (" (noise)" if noisy else ""), (x, y),
-                    xytext=(5, -11 if noisy else 4), textcoords="offset points", fontsize=8)
+        ax.scatter(x, y, color=palette[name], marker=marker, s=45, zorder=3,
+                   label=None if name in named else name)
+        named.add(name)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.margins(0.15)
-    ax.set(xlabel="mean solve time per step [ms]", ylabel=f"ISE [{units}² s]",
+    ax.set(xlabel="median solve time per step [ms]", ylabel=f"ISE [{units}² s]",
            title=f"{_short(env_id)}: accuracy against cost (lower left is better)")
     ax.grid(True, which="both", alpha=0.3)
     if any(c["noise"] != "none" for c in cells):
-        ax.scatter([], [], color="0.4", marker="o", label="no noise")
-        ax.scatter([], [], color="0.4", marker="^", label="the paper's feedback noise")
-        ax.legend(fontsize=8, loc="best")
+        ax.scatter([], [], color="0.4", marker="o", label="(o) no noise")
+        ax.scatter([], [], color="0.4", marker="^", label="(^) the paper's feedback noise")
+    if named:
+        _legend_right(ax)
+    return _png(fig)
+
+
+def generalisation_box(env_id: str, rows: list[dict], names: list[str],
+                       palette: dict[str, str]) -> bytes:
+    """Per controller (in the order of ``names``), a box of its ISE relative to the aSSM
+    MPC's and to zero input's on the same seed over the test seeds (median line,
+    interquartile box, whiskers to the extremes, every seed a dot); log scale."""
+    fig = Figure(figsize=(max(7.0, 0.9 * len(names) + 3), 4.6))
+    seeds = sorted({int(r["seed"]) for r in rows})
+    span = f"seeds {seeds[0]}-{seeds[-1]}" if seeds else "no seeds"
+    fig.suptitle(f"{_short(env_id)}: generalisation over {len(seeds)} test tracks ({span})")
+    for k, (column, ref) in enumerate((("relative_ise", "aSSM MPC"),
+                                       ("relative_ise_zero", "zero input"))):
+        ax = fig.add_subplot(1, 2, k + 1)
+        data, shown = [], []
+        for name in names:
+            v = np.array([r[column] for r in rows if r["controller"] == name], dtype=float)
+            v = v[np.isfinite(v) & (v > 0)]
+            if v.size:
+                data.append(v)
+                shown.append(name)
+        if data:
+            boxes = ax.boxplot(data, whis=(0, 100), patch_artist=True, widths=0.6,
+                               medianprops={"color": "k"})
+            for patch, name in zip(boxes["boxes"], shown):
+                patch.set(facecolor=palette[name], alpha=0.6)
+            for i, (v, name) in enumerate(zip(data, shown), 1):
+                jitter = np.linspace(-0.12, 0.12, v.size) if v.size > 1 else np.zeros(1)
+                ax.scatter(i + jitter, v, color=palette[name], edgecolor="k", lw=0.4, s=14,
+                           zorder=3)
+            ax.set_yscale("log")
+            ax.set_xticks(range(1, len(shown) + 1), shown, rotation=35, ha="right", fontsize=8)
+        ax.axhline(1.0, color="k", lw=0.8, ls=":")
+        ax.set(ylabel=f"ISE / ISE of {ref} (same seed)", title=f"relative to {ref}")
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.subplots_adjust(wspace=0.45)  # room for the right panel's y label
     return _png(fig)

@@ -1,5 +1,6 @@
 """Tables: ``episodes.csv`` (one row per episode), ``leaderboard.csv`` (median and
-interquartile range over seeds per cell) and ``leaderboard.md`` (a table per track).
+interquartile range over seeds per cell) and ``leaderboard.md`` (a table per track, and
+a table per robot of the generalisation grid).
 
 The relative ISE of an episode is :func:`assm_gym.metrics.relative_ise` against the
 episode of the same env, seed and noise of ``assm-mpc`` (``relative_ise``, the paper's
@@ -16,7 +17,7 @@ import numpy as np
 
 from assm_gym.metrics import relative_ise
 
-from .entries import REFERENCE, ZERO
+from .entries import RANDOM_ENVS, REFERENCE, ZERO
 
 EPISODE_COLUMNS = [
     "controller", "family", "env_id", "seed", "noise", "noise_bound", "status", "error",
@@ -29,7 +30,7 @@ METRICS = ["ise", "relative_ise", "relative_ise_zero", "normalised_ise", "rmse",
            "violation_ratio", "max_violation", "tube_fraction", "sync_tube_fraction",
            "solve_ms_median", "solve_ms_mean", "solve_ms_p95", "n_clipped", "completed"]
 CELL = ["env_id", "noise", "noise_bound", "controller", "family", "privileged",
-        "training_budget", "n_seeds", "n_ok", "errors"]
+        "training_budget", "n_seeds", "n_ok", "seeds", "errors"]
 
 
 def _cell(row) -> tuple:
@@ -70,6 +71,7 @@ def aggregate(rows: list[dict]) -> list[dict]:
         cell = {"env_id": env_id, "noise": noise, "noise_bound": rs[0]["noise_bound"],
                 "controller": name, "family": rs[0]["family"], "privileged": rs[0]["privileged"],
                 "training_budget": rs[0]["training_budget"], "n_seeds": len(rs), "n_ok": len(ok),
+                "seeds": " ".join(str(x) for x in sorted({int(r["seed"]) for r in rs})),
                 "errors": "; ".join(sorted({r["error"] for r in rs if r["error"]}))[:300]}
         for m in metrics:
             v = np.array([r.get(m, math.nan) for r in ok], dtype=float)
@@ -86,6 +88,16 @@ def aggregate(rows: list[dict]) -> list[dict]:
 def _rank_key(cell) -> tuple:
     ise = cell["ise_median"]
     return (not math.isfinite(ise), ise if math.isfinite(ise) else 0.0, cell["controller"])
+
+
+def generalisation_order(cells: list[dict]) -> list[dict]:
+    """Cells ranked by the median over seeds of the ISE relative to the aSSM MPC's, then
+    to zero input's, then the ISE (NaN last at each step)."""
+    def key(c):
+        return tuple(x for m in ("relative_ise_median", "relative_ise_zero_median", "ise_median")
+                     for x in ((not math.isfinite(c[m])), c[m] if math.isfinite(c[m]) else 0.0)
+                     ) + (c["controller"],)
+    return sorted(cells, key=key)
 
 
 def to_csv(rows: list[dict], columns: list[str]) -> str:
@@ -129,50 +141,105 @@ def _spread(cell, m: str) -> str:
 
 UNITS = {"mm": "mm² s", "m": "m² s", "rad": "rad² s"}
 
-
-def to_markdown(cells: list[dict], units: dict[str, str], figures: dict[str, list[tuple[str, str]]],
-                header: str = "") -> str:
-    """``leaderboard.md``: per track and noise level, the controllers ranked by median ISE.
-
-    ``units``: env id -> workspace units; ``figures``: env id -> (label, relative PNG path).
-    """
-    out = ["# assm-gym leaderboard", ""]
-    if header:
-        out += [header, ""]
-    out += ["Per track: median over seeds [interquartile range] of the finished episodes; "
+PREAMBLE = ("Per track: median over seeds [interquartile range] of the finished episodes; "
             "ISE = integral of |z - Gamma|^2 dt; relative ISE against the aSSM MPC "
             "(`assm-mpc`, the paper's convention) and against zero input, episode by "
             "episode (same seed and noise); solve time of one `act()` in ms (median / 95th "
             "percentile per episode); violations: share of samples inside an obstacle and "
             "deepest penetration; tube: share of samples within the operational tolerance "
             "tube (widened by the noise bound); ok: finished episodes of those run. "
-            "Privileged controllers read the simulator.", ""]
+            "Privileged controllers read the simulator.")
+GENERALISATION = ("Every entry on the test seeds of each robot's random-target env (a new "
+                  "track per seed, none of them a track any setting was tuned or any agent "
+                  "trained or selected on): median [interquartile range] over the seeds of "
+                  "the ISE relative to the aSSM MPC's and to zero input's on the same seed, "
+                  "ranked by the median relative to the aSSM; ok: finished episodes of "
+                  "those run.")
+
+
+def _figure_line(figures, env_id) -> list[str]:
+    if not figures.get(env_id):
+        return []
+    return ["Figures: " + ", ".join(f"[{label}]({path})" for label, path in figures[env_id]), ""]
+
+
+def _failures(cs) -> list[str]:
+    failed = [f"- `{c['controller']}` failed: {c['errors']}" for c in cs if c["errors"]]
+    return [""] + failed + ([""] if failed else [])
+
+
+def _track_tables(env_id: str, cells: list[dict], u: str) -> list[str]:
+    out = []
+    for noise in dict.fromkeys(c["noise"] for c in cells if c["env_id"] == env_id):
+        cs = [c for c in cells if c["env_id"] == env_id and c["noise"] == noise]
+        bound = cs[0]["noise_bound"]
+        out += ["Feedback noise: " + ("none" if noise == "none" else
+                                      f"bounded Gaussian, bound {bound:g} {u} (the paper's)"), ""]
+        out += ["| # | controller | ISE [" + UNITS.get(u, u + "² s") + "] | rel. aSSM | "
+                "rel. zero | violation ratio | max violation [" + u + "] | tube fraction | "
+                "solve ms median | solve ms p95 | privileged | training budget | ok |",
+                "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for rank, c in enumerate(cs, 1):
+            out.append("| " + " | ".join([
+                str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _spread(c, "ise"),
+                _spread(c, "relative_ise"), _spread(c, "relative_ise_zero"),
+                _spread(c, "violation_ratio"), _spread(c, "max_violation"),
+                _spread(c, "tube_fraction"), _spread(c, "solve_ms_median"),
+                _spread(c, "solve_ms_p95"), "yes" if c["privileged"] else "no",
+                c["training_budget"] or "-", f"{c['n_ok']}/{c['n_seeds']}"]) + " |")
+        out += _failures(cs)
+    return out
+
+
+def _seed_span(seeds: str) -> str:
+    s = [int(x) for x in seeds.split()]
+    return f"seeds {s[0]}-{s[-1]}" if s == list(range(s[0], s[-1] + 1)) and len(s) > 1 else \
+        "seed" + ("s " if len(s) > 1 else " ") + ", ".join(map(str, s))
+
+
+def _generalisation_table(env_id: str, cells: list[dict], u: str) -> list[str]:
+    cs = generalisation_order([c for c in cells if c["env_id"] == env_id and c["noise"] == "none"])
+    if not cs:
+        return []
+    robot = next((r for r, e in RANDOM_ENVS.items() if e == env_id), "robot")
+    seeds = max((c["seeds"] for c in cs), key=lambda x: len(x.split()))
+    out = [f"### {robot}: {env_id.split('/')[-1]}, {_seed_span(seeds)}", "",
+           "| # | controller | rel. aSSM | rel. zero | ISE [" + UNITS.get(u, u + "² s") + "] | "
+           "tube fraction | max violation [" + u + "] | solve ms median | privileged | ok |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for rank, c in enumerate(cs, 1):
+        out.append("| " + " | ".join([
+            str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _spread(c, "relative_ise"),
+            _spread(c, "relative_ise_zero"), _spread(c, "ise"), _spread(c, "tube_fraction"),
+            _spread(c, "max_violation"), _spread(c, "solve_ms_median"),
+            "yes" if c["privileged"] else "no", f"{c['n_ok']}/{c['n_seeds']}"]) + " |")
+    return out + _failures(cs)
+
+
+def to_markdown(cells: list[dict], units: dict[str, str], figures: dict[str, list[tuple[str, str]]],
+                header: str = "", generalisation=()) -> str:
+    """``leaderboard.md``: per track and noise level, the controllers ranked by median ISE;
+    then, for the envs of ``generalisation`` (the robots' random-target envs), a table
+    per robot ranked by the median relative ISE (:func:`generalisation_order`).
+
+    ``units``: env id -> workspace units; ``figures``: env id -> (label, relative PNG path).
+    """
+    out = ["# assm-gym leaderboard", ""]
+    if header:
+        out += [header, ""]
+    generalisation = set(generalisation)
     envs = list(dict.fromkeys(c["env_id"] for c in cells))
-    for env_id in envs:
-        short = env_id.split("/")[-1]
-        u = units.get(env_id, "")
-        out += [f"## {short}", ""]
-        for noise in dict.fromkeys(c["noise"] for c in cells if c["env_id"] == env_id):
-            cs = [c for c in cells if c["env_id"] == env_id and c["noise"] == noise]
-            bound = cs[0]["noise_bound"]
-            out += ["Feedback noise: " + ("none" if noise == "none" else
-                                          f"bounded Gaussian, bound {bound:g} {u} (the paper's)"), ""]
-            out += ["| # | controller | ISE [" + UNITS.get(u, u + "² s") + "] | rel. aSSM | "
-                    "rel. zero | violation ratio | max violation [" + u + "] | tube fraction | "
-                    "solve ms median | solve ms p95 | privileged | training budget | ok |",
-                    "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-            for rank, c in enumerate(cs, 1):
-                out.append("| " + " | ".join([
-                    str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _spread(c, "ise"),
-                    _spread(c, "relative_ise"), _spread(c, "relative_ise_zero"),
-                    _spread(c, "violation_ratio"), _spread(c, "max_violation"),
-                    _spread(c, "tube_fraction"), _spread(c, "solve_ms_median"),
-                    _spread(c, "solve_ms_p95"), "yes" if c["privileged"] else "no",
-                    c["training_budget"] or "-", f"{c['n_ok']}/{c['n_seeds']}"]) + " |")
-            failed = [c for c in cs if c["errors"]]
-            out += [""] + [f"- `{c['controller']}` failed: {c['errors']}" for c in failed]
-            if failed:
-                out.append("")
-        if figures.get(env_id):
-            out += ["Figures: " + ", ".join(f"[{label}]({path})" for label, path in figures[env_id]), ""]
+    tracks = [e for e in envs if e not in generalisation]
+    if tracks:
+        out += [PREAMBLE, ""]
+    for env_id in tracks:
+        out += [f"## {env_id.split('/')[-1]}", ""]
+        out += _track_tables(env_id, cells, units.get(env_id, ""))
+        out += _figure_line(figures, env_id)
+    randoms = [e for e in envs if e in generalisation]
+    if randoms:
+        out += ["## Generalisation", "", GENERALISATION, ""]
+    for env_id in randoms:
+        out += _generalisation_table(env_id, cells, units.get(env_id, ""))
+        out += _figure_line(figures, env_id)
     return "\n".join(out).rstrip() + "\n"
