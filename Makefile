@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: test test-slow leaderboard install clean
+.PHONY: test test-slow leaderboard reference install clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -19,8 +19,15 @@ test: $(VENV)/.installed
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow
 
+# writes leaderboard/output/quick/ (untracked) and prints the reproduction verdict
 leaderboard: $(VENV)/.installed
 	$(VENV)/bin/assm-leaderboard --quick --n-jobs 2
+
+# rewrites the committed reference (leaderboard/reference/full, then quick from the cache);
+# a deliberate act after a change of the physics or the models: commit what it writes
+reference: $(VENV)/.installed
+	$(VENV)/bin/assm-leaderboard --full --n-jobs 2 --update-reference
+	$(VENV)/bin/assm-leaderboard --quick --n-jobs 2 --update-reference
 
 clean:
 	rm -rf $(VENV) build *.egg-info
