@@ -20,18 +20,20 @@ class QuasiStaticPD(Controller):
     inextensible arms' radial one) from demanding huge inputs.
     e = Gamma - z, z the observed tip; kp is dimensionless, kd in seconds.
     Privileged: it uses the simulator's statics, which a data-driven method must learn.
+    ``robots``: the robots it runs on (the harness refuses others); by default not the
+    trunk, whose static solve (a Newton FE solve, seconds) twice per control step makes an
+    episode take hours; ``robots=None`` runs it anywhere (e.g. a short trunk task).
     """
 
     name = "quasi-static-pd"
     privileged = True
-    # two static solves per control step: cheap on these, a Newton FE solve of seconds on
-    # the trunk (an episode would take hours)
-    robots = ("double_pendulum", "short_arm", "long_arm")
+    ROBOTS = ("double_pendulum", "short_arm", "long_arm")
 
     def __init__(self, kp: float = 2.0, kd: float = 0.3, newton_iters: int = 2,
-                 damping: float = 1e-2) -> None:
+                 damping: float = 1e-2, robots: tuple[str, ...] | None = ROBOTS) -> None:
         self.kp, self.kd = float(kp), float(kd)
         self.newton_iters, self.damping = int(newton_iters), float(damping)
+        self.robots = None if robots is None else tuple(robots)
 
     def reset(self, spec: EpisodeSpec) -> None:
         super().reset(spec)

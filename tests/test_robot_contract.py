@@ -64,6 +64,6 @@ def test_quasi_static_pd_uses_the_robots_static_jacobian(monkeypatch):
         calls.append(state is not None)
         return analytic(self, u, state)
     monkeypatch.setattr(Trunk, "static_jacobian", spy)
-    res = run_episode(QuasiStaticPD(newton_iters=1), "assm_gym/Trunk-Figure8-v0", seed=0,
-                      env_kwargs={"task_kwargs": {"period": 0.05}})
+    res = run_episode(QuasiStaticPD(newton_iters=1, robots=None), "assm_gym/Trunk-Figure8-v0",
+                      seed=0, env_kwargs={"task_kwargs": {"period": 0.05}})
     assert len(calls) == len(res.inputs) and not res.diverged     # one per control step
