@@ -251,8 +251,9 @@ def generalisation_box(env_id: str, rows: list[dict], names: list[str],
     interquartile box, whiskers to the extremes, every seed a dot); log scale."""
     fig = Figure(figsize=(max(7.0, 0.9 * len(names) + 3), 4.6))
     seeds = sorted({int(r["seed"]) for r in rows})
-    span = f"seeds {seeds[0]}-{seeds[-1]}" if seeds else "no seeds"
-    fig.suptitle(f"{_short(env_id)}: generalisation over {len(seeds)} test tracks ({span})")
+    span = (f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seeds[0]}") if seeds else ""
+    n = f"{len(seeds)} test track" + ("s" if len(seeds) != 1 else "")
+    fig.suptitle(f"{_short(env_id)}: generalisation over {n} ({span})")
     for k, (column, ref) in enumerate((("relative_ise", "aSSM MPC"),
                                        ("relative_ise_zero", "zero input"))):
         ax = fig.add_subplot(1, 2, k + 1)
