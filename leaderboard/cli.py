@@ -278,10 +278,13 @@ def _arguments(argv):
     if idle:
         notes.append(f"note: no selected controller runs on {idle}")
     for envs, seeds in plan:
+        groups: dict[tuple, list[str]] = {}  # the same seeds dropped: one note
         for env_id, lost in dropped_seeds([e for e in envs if e in ran], seeds, args.noise).items():
+            groups.setdefault(tuple(lost), []).append(env_id.split("/")[-1])
+        for lost, where in groups.items():
             notes.append(f"note: seed{'s' if len(lost) > 1 else ''} {', '.join(map(str, lost))} "
-                         f"dropped on {env_id.split('/')[-1]} without noise: a fixed track "
-                         f"without noise repeats the same episode, seed {seeds[0]} stands for all")
+                         f"dropped on {', '.join(where)} without noise: a fixed track without "
+                         f"noise repeats the same episode, seed {seeds[0]} stands for all")
     for note in notes:
         print(note, file=sys.stderr)
     return args, jobs, notes

@@ -366,8 +366,9 @@ def test_the_grid_notes_what_it_leaves_out(tmp_path, capsys):
         ("zero-input", "Trunk-Pacman-v0")}
     assert {j.seed for j in jobs} == {0}
     assert any(n.startswith("note: assm-mpc-4d does not run on Trunk-Pacman-v0") for n in notes)
-    assert sum("seed 3 dropped on" in n for n in notes) == 2
-    assert "seed 3 dropped on Trunk-Pacman-v0" in capsys.readouterr().err
+    dropped = [n for n in notes if "seed 3 dropped on" in n]  # one note for both tracks
+    assert len(dropped) == 1 and "on Trunk-Figure8-v0, Trunk-Pacman-v0 without noise" in dropped[0]
+    assert dropped[0] in capsys.readouterr().err
 
 
 def test_generalisation_grid_runs_every_entry_on_its_robots_random_envs(tmp_path):
