@@ -21,97 +21,30 @@ from controllers.mpc import env_family
 
 from . import backends, reference
 from .cache import EpisodeCache, atomic_write, code_version, episode_key
-from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, NOISE, QUICK_ENVS, QUICK_SEEDS,
+from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, QUICK_ENVS, QUICK_SEEDS,
                       RANDOM_ENVS, default_envs, generalisation_envs, robots_of)
 from .grid import NOISE_LEVELS, build_jobs, dropped_seeds
+from .help import GENERALISATION_SPAN, MODES, epilog
 from .outputs import MARKER, build_outputs, write_folder
 
 OUTPUT = Path(__file__).resolve().parent / "output"
 CACHE = OUTPUT / "cache"
-MODES = ("quick", "full", "generalisation")
 
-_QUICK = textwrap.fill(", ".join(e.split("/")[-1] for e in QUICK_ENVS), 76,
-                       break_on_hyphens=False, initial_indent=" " * 19, subsequent_indent=" " * 19)
-_RANDOM = textwrap.fill(", ".join(e.split("/")[-1] for e in RANDOM_ENVS.values()) + ",", 76,
-                        break_on_hyphens=False, initial_indent=" " * 19,
-                        subsequent_indent=" " * 19)
-_COMPARED = ", ".join(reference.COMPARED)
-_GEN = f"{GENERALISATION_SEEDS[0]}-{GENERALISATION_SEEDS[-1]}"
-EPILOG = f"""\
-modes:
-  --quick          every entry (but the slow ones: Entry.quick) on these envs, seeds
-                   {list(QUICK_SEEDS)}, full-length episodes, with and without the paper's noise
-                   (what `make leaderboard` runs):
-{_QUICK}
-  --full           every entry on every track it runs on, seeds {list(FULL_SEEDS)},
-                   both noise levels, and the generalisation grid
-  --generalisation the generalisation grid alone: every entry on seeds {_GEN} of each
-                   robot's random-target env
-{_RANDOM}
-                   where it runs on a track of that robot of the same task family
-  neither          --envs (default: every track an entry runs on) x --seeds (default 0)
-  --envs/--controllers/--seeds given with a mode override the mode's choice. Without
-  noise a fixed track gives the same episode for every seed: it runs its first seed
-  only, and the run says which seeds it dropped (stderr and the header of leaderboard.md).
-  A controller named in --controllers that does not run on a robot of --envs fails at
-  once, listing the robots and envs it runs on.
-
-noise: "none" and "paper": the paper's feedback-noise bound per env
-  ({', '.join(f"{k.split('/')[-1]} {v:g}" for k, v in NOISE.items())}, workspace units;
-  the env widens the tube by the bound); "paper" runs only on those envs.
-
-outputs (OUT, default leaderboard/output/MODE/, MODE one of {', '.join(MODES)} or
-  custom; untracked): the whole set is drawn in memory, written into a temporary
-  sibling folder and renamed into place after the grid has finished, so an interrupt
-  never mixes two runs (OUT is replaced as a whole: it must be new, empty or an earlier
-  output)
-  episodes.csv      one row per episode (metrics of the harness, relative ISE against
-                    the aSSM MPC and zero input, status and error)
-  leaderboard.csv   per (env, noise, controller): median, q25, q75 over seeds
-  leaderboard.md    a table per track, controllers ranked by median ISE, and a table per
-                    robot of the generalisation grid, ranked by the median ISE relative
-                    to the aSSM's
-  figures/*.png     per track: paths (target, tube, obstacles), z(t) (3-D trunk tracks),
-                    relative-ISE bars, Pareto plot of median solve time against ISE; per
-                    robot of the generalisation grid: boxes of the relative ISE per seed
-  reproduction.txt  the reproduction verdict (also printed last)
-
-reference: leaderboard/reference/quick/ and full/ are the committed output sets of
-  --quick and --full. A run only reads them: it ends by comparing the episodes it shares
-  with the reference of its mode (full for --generalisation and custom runs) on
-  {_COMPARED} and the status, and prints "reproduced" or
-  the table cells that differ by more than --rtol. --update-reference (with --quick or
-  --full, nothing narrowed) also writes this run's set as the new reference, to be
-  committed:
-      assm-leaderboard --full --n-jobs 2 --update-reference
-      assm-leaderboard --quick --n-jobs 2 --update-reference   (from the cache: seconds)
-
-cache: every finished episode is stored in --cache (default leaderboard/output/cache/,
-  shared by every mode) under a key of (entry, env id, seed, noise, --max-steps, code
-  version, model files); a rerun skips stored episodes and an interrupted run (Ctrl-C)
-  resumes. Failed episodes are stored too (status column); --retry-failed runs them again.
-
-kernels: before the local workers start, the numba kernels of the robots and of the aSSM
-  are compiled once in the main process, which says so (a first run: tens of seconds
-  each; numba caches them on disk, later runs load them).
-
-entries (leaderboard/entries.py):
-{textwrap.fill(', '.join(ENTRIES), 86, initial_indent="  ", subsequent_indent="  ")}
-"""
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="assm-leaderboard", epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="Run every leaderboard entry on the tracking envs through the episode "
-                    "harness, over seeds and feedback-noise levels, write tables and "
-                    "figures, and compare them with the committed reference.")
+        prog="assm-leaderboard", epilog=epilog(), formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=textwrap.fill(
+            "Run every leaderboard entry on the tracking envs through the episode harness, "
+            "over seeds and feedback-noise levels, write tables and figures, and compare "
+            "them with the committed reference.", 86))
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="the quick subset (see below)")
     mode.add_argument("--full", action="store_true",
                       help="the whole grid over several seeds, with the generalisation grid")
     mode.add_argument("--generalisation", action="store_true",
-                      help=f"the generalisation grid alone: seeds {_GEN} of each robot's "
+                      help=f"the generalisation grid alone: seeds {GENERALISATION_SPAN} of each robot's "
                            "random-target env")
     p.add_argument("--envs", nargs="+", metavar="ID",
                    help="env ids, with or without the 'assm_gym/' prefix (default: the mode's)")
