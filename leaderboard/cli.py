@@ -44,8 +44,8 @@ def _parser() -> argparse.ArgumentParser:
     mode.add_argument("--full", action="store_true",
                       help="the whole grid over several seeds, with the generalisation grid")
     mode.add_argument("--generalisation", action="store_true",
-                      help=f"the generalisation grid alone: seeds {GENERALISATION_SPAN} of each robot's "
-                           "random-target env")
+                      help=f"the generalisation grid alone: seeds {GENERALISATION_SPAN} of "
+                           "each robot's random-target env")
     p.add_argument("--envs", nargs="+", metavar="ID",
                    help="env ids, with or without the 'assm_gym/' prefix (default: the mode's)")
     p.add_argument("--controllers", nargs="+", metavar="NAME",
