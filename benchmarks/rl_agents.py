@@ -4,7 +4,7 @@
 
 One harness episode (seed 0) per (controller, track), as the leaderboard runs them;
 the aSSM MPC's ISE is read from the leaderboard's results
-(``leaderboard/results/full/leaderboard.csv``, else the quick one) where it has an entry. Prints a Markdown table, writes ``benchmarks/results/rl_agents.csv`` and
+(the committed reference, ``leaderboard/reference/full/leaderboard.csv``, else the quick one) where it has an entry. Prints a Markdown table, writes ``benchmarks/results/rl_agents.csv`` and
 ends with one ``name=value`` line per (robot, track). An episode that diverged
 (``rl_completed`` < 1) does not count as beating zero input. Evaluation only: no setting of
 the agents is chosen from these tracks.
@@ -28,8 +28,8 @@ from controllers import ZeroInput, run_episode  # noqa: E402
 def mpc_ise() -> dict[str, float]:
     """The aSSM MPC's median ISE per env without noise, from the full leaderboard (else the
     quick one)."""
-    for path in (ROOT / "leaderboard" / "results" / "full" / "leaderboard.csv",
-                 ROOT / "leaderboard" / "results" / "leaderboard.csv"):
+    for path in (ROOT / "leaderboard" / "reference" / "full" / "leaderboard.csv",
+                 ROOT / "leaderboard" / "reference" / "quick" / "leaderboard.csv"):
         if path.exists():
             with open(path) as f:
                 return {r["env_id"].split("/")[-1]: float(r["ise_median"])
