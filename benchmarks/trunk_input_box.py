@@ -12,7 +12,8 @@ the box (each cable 0 or 800 mN), ``--step-seconds`` long, and ``--n-sequences``
 input sequences of ``--seq-seconds`` switching every 0.1 s, uniform over the box: a
 failure is a ``SimulationDiverged``, a non-finite tip or a tet left inverted at the end.
 Printed: the smallest det F of each part, the worst inputs (the fast test's corners come
-from these), the halved control steps (``Trunk.n_halvings``).
+from these), the halved control steps (``Trunk.n_halvings``). The static part is stored in
+``benchmarks/results/trunk_input_box_statics.npz`` (inputs, convergence, det F, tips).
 
 Static workspace: the static tips of all those inputs (a cloud), against the five trunk
 tracks (``--samples`` points each, equally spaced in time): a track point's distance to
@@ -192,6 +193,8 @@ def main(argv=None) -> None:
     ap.add_argument("--n-jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--no-barrier", action="store_true",
                     help="the trunk without its volume barrier (the material before it)")
+    ap.add_argument("--reuse-statics", action="store_true",
+                    help="read the static part from its results file when its inputs match")
     ap.add_argument("--no-workspace", action="store_true", help="skip the static workspace")
     ap.add_argument("--quick", action="store_true",
                     help="6 corners, 10 random statics, 10 steps, 10 sequences, 20 track points")
@@ -206,16 +209,28 @@ def main(argv=None) -> None:
     if a.quick:
         corners = corners[rng.choice(len(corners), 6, replace=False)]
     U = np.vstack([corners, rng.uniform(0.0, U_MAX, (a.n_random, 8))])
-    st = run_parallel(_statics, U, barrier, a.n_jobs, "statics")
-    conv = np.array([s[0] for s in st])
-    jst = np.array([s[1] for s in st])
-    tips = np.array([s[2] for s in st])
+    cache = HERE / "results" / f"trunk_input_box_statics{'' if barrier else '_no_barrier'}.npz"
+    if a.reuse_statics and cache.is_file() and np.array_equal(np.load(cache)["U"], U):
+        z = np.load(cache)
+        conv, jst, tips = z["converged"], z["min_det_F"], z["tips"]
+        errors = [""] * len(U)
+        print(f"statics: reused {cache.relative_to(HERE.parent)}")
+    else:
+        st = run_parallel(_statics, U, barrier, a.n_jobs, "statics")
+        conv = np.array([s[0] for s in st])
+        jst = np.array([s[1] for s in st])
+        tips = np.array([s[2] for s in st])
+        errors = [s[3] for s in st]
+        if not a.quick:
+            tmp = cache.with_suffix(".tmp.npz")
+            np.savez(tmp, U=U, converged=conv, min_det_F=jst, tips=tips)
+            os.replace(tmp, cache)
     failed = ~conv | ~(jst > 0)
     print(f"statics: {len(U)} inputs ({len(corners)} corners), {failed.sum()} failed; "
           f"min det F {np.nanmin(jst):.3f}")
     for k in np.argsort(np.where(np.isfinite(jst), jst, -np.inf))[:5]:
         print(f"  det F {jst[k]:.3f} at u = {np.array2string(U[k], precision=0)} "
-              f"{st[k][3][:80]}")
+              f"{errors[k][:80]}")
 
     n_step, n_seq = round(a.step_seconds / 0.01), round(a.seq_seconds / 0.01)
     step_U = rng.integers(0, 2, (a.n_steps, 8)) * U_MAX
