@@ -18,9 +18,10 @@ from these), the halved control steps (``Trunk.n_halvings``). The static part is
 Static workspace: the static tips of all those inputs (a cloud), against the five trunk
 tracks (``--samples`` points each, equally spaced in time): a track point's distance to
 the workspace is its distance to the nearest static tip, refined where that is above the
-track's tube radius by projected Gauss-Newton on the input (the analytic static
-Jacobian, the box as bounds, from the nearest cloud inputs): an upper bound on the true
-distance, so the shares within the tube are lower bounds. Figure:
+track's tube radius: the input that the first-order static maps of the nearest static tips
+(the analytic static Jacobian) put nearest to it within the box, checked by its own
+equilibrium. Every distance is that of a true static tip, an upper bound, so the shares
+within the tube are lower bounds. Figure:
 ``benchmarks/figures/trunk_static_workspace.png``. Ends with name=value lines.
 """
 from __future__ import annotations
@@ -61,17 +62,25 @@ def _trunk(barrier: bool):
     return Trunk() if barrier else Trunk(barrier=None)
 
 
-def _statics(U: np.ndarray, barrier: bool) -> list[tuple[bool, float, np.ndarray, str]]:
-    """(converged, min det F, tip [mm], error) of each input's equilibrium from rest."""
+def _statics(U: np.ndarray, barrier: bool) -> list[tuple]:
+    """(converged, min det F, tip [mm], static Jacobian d tip / du (3, 8) [mm/mN], error)
+    of each input's equilibrium from rest."""
     t = _trunk(barrier)
     out = []
     for u in U:
         try:
-            t.state = t.equilibrium(u)
-            out.append((True, t.min_volume_ratio(), t.tip(), ""))
+            state = t.equilibrium(u)
+            t.state = state
+            out.append((True, t.min_volume_ratio(), t.tip(), t.static_jacobian(u, state), ""))
         except Exception as e:     # a failed solve is what this counts
-            out.append((False, np.nan, np.full(3, np.nan), f"{type(e).__name__}: {e}"))
+            out.append((False, np.nan, np.full(3, np.nan), np.full((3, 8), np.nan),
+                        f"{type(e).__name__}: {e}"))
     return out
+
+
+def _static_tips(U: np.ndarray, barrier: bool) -> list[np.ndarray]:
+    """The static tip [mm] of each input (NaN where the solve fails)."""
+    return [r[2] for r in _statics(U, barrier)]
 
 
 def _dynamics(U_seqs: np.ndarray, barrier: bool) -> list[tuple[bool, float, int, str]]:
@@ -107,49 +116,39 @@ def run_parallel(fn, items, barrier, n_jobs, desc):
     return [r for chunk in res for r in chunk]
 
 
-def _project(target, u0, barrier, iters=6):
-    """The smallest distance [mm] from ``target`` to static tips found by projected
-    Gauss-Newton on u in the box from u0 (each iterate an equilibrium)."""
-    t = _trunk(barrier)
-    u, state, best = u0.copy(), None, np.inf
-    for _ in range(iters):
-        try:
-            state = t.equilibrium(u, start=state)
-        except Exception:
-            break
-        t.state = state
-        r = t.tip() - target
-        best = min(best, float(np.linalg.norm(r)))
-        J = t.static_jacobian(u, state)
-        step = lsq_linear(J, -r, bounds=(-u, U_MAX - u), method="bvls").x
-        if np.linalg.norm(J @ step) < 1e-3:
-            break
-        u = np.clip(u + step, 0.0, U_MAX)
-    return best
-
-
-def workspace(U, tips, barrier, n_samples, n_jobs, plot=True):
+def workspace(U, tips, jacs, barrier, n_samples, n_jobs, plot=True, k_near=4):
     """Per track: the share of its points within its tube of the static workspace and
-    the largest distance [mm]; draws the figure."""
+    the largest distance [mm]; draws the figure. A point farther than its tube from every
+    static tip of the cloud is projected on the first-order static map of its ``k_near``
+    nearest static tips (bounded least squares over the box, d tip / du analytic), and the
+    best of those inputs is checked by its own equilibrium: the distance kept is that true
+    static tip's, so it is an upper bound."""
     from assm_gym.tasks import make_task
     ok = np.all(np.isfinite(tips), axis=1)
-    U, tips = U[ok], tips[ok]
+    U, tips, jacs = U[ok], tips[ok], jacs[ok]
     tree = cKDTree(tips)
     results = {}
     for name in TRACKS:
         task = make_task(name)
-        ts = np.linspace(0.0, task.duration, n_samples)
-        P = np.asarray(task(ts))
-        d, i = tree.query(P)
+        P = np.asarray(task(np.linspace(0.0, task.duration, n_samples)))
+        d = tree.query(P)[0]
         far = np.flatnonzero(d > task.tube_radius)
-        if len(far):
-            best = Parallel(n_jobs=n_jobs)(delayed(_project)(P[k], U[i[k]], barrier)
-                                           for k in tqdm(far, desc=f"workspace {name}"))
-            d[far] = np.minimum(d[far], best)
+        cand = []
+        for k in far:
+            best = (np.inf, None)
+            for i in np.atleast_1d(tree.query(P[k], k=k_near)[1]):
+                du = lsq_linear(jacs[i], P[k] - tips[i], bounds=(-U[i], U_MAX - U[i])).x
+                pred = np.linalg.norm(tips[i] + jacs[i] @ du - P[k])
+                if pred < best[0]:
+                    best = (pred, np.clip(U[i] + du, 0.0, U_MAX))
+            cand.append(best[1])
+        if far.size:
+            new = run_parallel(_static_tips, np.array(cand), barrier, n_jobs, f"workspace {name}")
+            d[far] = np.minimum(d[far], np.linalg.norm(np.array(new) - P[far], axis=1))
         results[name] = (task, P, d)
         print(f"{name}: tube {task.tube_radius:.2f} mm, share within it "
-              f"{np.mean(d <= task.tube_radius):.3f}, max distance {d.max():.2f} mm, "
-              f"{len(far)} of {len(P)} points refined")
+              f"{np.mean(d <= task.tube_radius):.3f}, max distance {np.nanmax(d):.2f} mm, "
+              f"{far.size} of {len(P)} points projected")
     if plot:
         _plot(tips, results)
     return results
@@ -188,7 +187,7 @@ def main(argv=None) -> None:
                     help="length of a step response [s] (default 2)")
     ap.add_argument("--seq-seconds", type=float, default=5.0,
                     help="length of a random sequence [s] (default 5)")
-    ap.add_argument("--samples", type=int, default=60, help="points per track (default 60)")
+    ap.add_argument("--samples", type=int, default=40, help="points per track (default 40)")
     ap.add_argument("--seed", type=int, default=0, help="draws of the inputs (default 0)")
     ap.add_argument("--n-jobs", type=int, default=1, help="worker processes (default 1)")
     ap.add_argument("--no-barrier", action="store_true",
@@ -212,7 +211,7 @@ def main(argv=None) -> None:
     cache = HERE / "results" / f"trunk_input_box_statics{'' if barrier else '_no_barrier'}.npz"
     if a.reuse_statics and cache.is_file() and np.array_equal(np.load(cache)["U"], U):
         z = np.load(cache)
-        conv, jst, tips = z["converged"], z["min_det_F"], z["tips"]
+        conv, jst, tips, jacs = z["converged"], z["min_det_F"], z["tips"], z["jacobians"]
         errors = [""] * len(U)
         print(f"statics: reused {cache.relative_to(HERE.parent)}")
     else:
@@ -220,10 +219,11 @@ def main(argv=None) -> None:
         conv = np.array([s[0] for s in st])
         jst = np.array([s[1] for s in st])
         tips = np.array([s[2] for s in st])
-        errors = [s[3] for s in st]
+        jacs = np.array([s[3] for s in st])
+        errors = [s[4] for s in st]
         if not a.quick:
             tmp = cache.with_suffix(".tmp.npz")
-            np.savez(tmp, U=U, converged=conv, min_det_F=jst, tips=tips)
+            np.savez(tmp, U=U, converged=conv, min_det_F=jst, tips=tips, jacobians=jacs)
             os.replace(tmp, cache)
     failed = ~conv | ~(jst > 0)
     print(f"statics: {len(U)} inputs ({len(corners)} corners), {failed.sum()} failed; "
@@ -247,7 +247,8 @@ def main(argv=None) -> None:
     print(f"dynamics: {len(dyn)} runs ({a.n_steps} step responses of {a.step_seconds:g} s, "
           f"{a.n_sequences} sequences of {a.seq_seconds:g} s), {dyn_fail} failed; "
           f"min det F {np.min(jdyn):.3f}; halved control steps {halv.sum()}")
-    worst = np.argsort(jdyn[:a.n_steps])[:3]
+    _, first = np.unique(step_U, axis=0, return_index=True)
+    worst = first[np.argsort(jdyn[first])][:3]
     for k in worst:
         print(f"  step to u = {np.array2string(step_U[k], precision=0)}: min det F {jdyn[k]:.3f}")
     for d in dyn:
@@ -256,7 +257,7 @@ def main(argv=None) -> None:
 
     shares = {}
     if not a.no_workspace:
-        res = workspace(U, tips, barrier, a.samples, a.n_jobs, plot=barrier and not a.quick)
+        res = workspace(U, tips, jacs, barrier, a.samples, a.n_jobs, plot=barrier and not a.quick)
         shares = {n: float(np.mean(d <= task.tube_radius)) for n, (task, _, d) in res.items()}
     print(f"wall time {time.time() - t0:.0f} s")
     print(f"static_failures={int(failed.sum())}")

@@ -426,3 +426,26 @@ def test_inverted_tet_is_pushed_back(trunk):
     assert trunk.min_volume_ratio() > 0.2
     assert np.all(np.isfinite(trunk.state))
     trunk.reset()
+
+
+# the worst corners of benchmarks/trunk_input_box.py's step responses (lowest det F)
+WORST_CORNERS = [[800.0, 800, 0, 0, 800, 800, 0, 800], [0.0, 800, 800, 0, 800, 800, 0, 0]]
+
+
+@pytest.mark.parametrize("u", WORST_CORNERS)
+def test_worst_corners_of_the_input_box_hold(trunk, u):
+    """A 2 s step from rest to a corner of the box that inverted the corotational tets
+    alone: with the barrier every det F stays positive and the tip finite."""
+    from assm_gym.robots.trunk import fem
+    trunk.reset()
+    jmin = np.inf
+    for _ in range(200):
+        trunk.step(u)
+        jmin = min(jmin, fem.min_det(trunk.x, trunk.tets, trunk.g))
+    assert jmin > 0.2 and np.all(np.isfinite(trunk.tip()))
+    assert np.linalg.norm(trunk.tip()) > 30          # it did move far [mm]
+    plain = Trunk(barrier=None)
+    with pytest.raises(SimulationDiverged, match="inverted"):
+        for _ in range(200):
+            plain.step(u)
+    trunk.reset()

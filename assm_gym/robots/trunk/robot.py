@@ -353,11 +353,14 @@ class Trunk(Robot):
         ab = self._ab
         ab[:] = 0.0
         kscale = h * (h + b)
-        fem.element_pass(self.x, self.v, self.tets, self.g, self.vol, self.mu, self._lam_t,
-                         q, self.polar_iters, kscale, self._ab_flat, self.kd + 1, nf,
-                         self._f, self._kv, False)
+        jmin = fem.element_pass(self.x, self.v, self.tets, self.g, self.vol, self.mu,
+                                self._lam_t, q, self.polar_iters, kscale, self._ab_flat,
+                                self.kd + 1, nf, self._f, self._kv, False)
         self._prism(self.x, self.v, q, kscale, self._ab_flat, False)
         self._barrier(self.x, self.v, kscale, self._ab_flat, False)
+        if not jmin > 0 and self.kappa == 0.0:      # nothing pushes an inverted tet back
+            raise SimulationDiverged(
+                f"trunk: inverted element (det F = {jmin:.3g}) at t = {self.time:.3f} s")
         if tm is not None:
             t1 = time.perf_counter()
         f = self._f
