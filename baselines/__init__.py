@@ -1,1 +1,2 @@
-"""Baselines of the same Controller interface: Koopman static pregain, TPWL, RL (coming issues)."""
+"""Baselines of the same Controller interface: Koopman static pregain (``koopman``), TPWL
+(``tpwl``) and RL agents (``rl``, SAC)."""

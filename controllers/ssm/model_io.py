@@ -50,18 +50,18 @@ def expected_shapes(model, n_nodes: int) -> dict[str, tuple]:
             "static_nmte": (n_nodes,)}
 
 
-def load_model(path, expect: type | None = None):
-    """Read a model file of any variant (or only of class ``expect``).
+def load_model(path, classes: dict[str, type], expect: type | None = None):
+    """Read a model file of any variant of ``classes`` (variant name -> model class; the
+    models module passes its own, so this module imports no model code), or only of
+    class ``expect``.
 
     Raises :class:`.fileio.SSMFileError` for a missing, corrupted or altered file, another
     kind, version or variant, missing settings or arrays, and any array whose shape does
     not fit the header's dimensions (say a W0 with a column missing).
     """
-    from .models import CLASSES
-
     meta, a = read_npz(path, MODEL_KIND, (MODEL_VERSION,))
     variant = meta.get("variant")
-    klass = CLASSES.get(variant)
+    klass = classes.get(variant)
     if klass is None:
         raise SSMFileError(f"{path}: unknown model variant {variant!r}")
     if expect is not None and klass is not expect:

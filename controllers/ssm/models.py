@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from . import kernels
+from . import kernels, model_io
 from .features import _evaluator, current_selector, monomial_exponents, rk4
 from .fitting import StaticFits, StaticSettings, fit_static
 from .interp import make_interpolant
@@ -292,15 +292,13 @@ class SSMModel:
     def save(self, path, extra: dict | None = None) -> str:
         """Write the model atomically to ``path`` (npz); returns the content hash
         (:func:`.model_io.save_model`)."""
-        from .model_io import save_model
-        return save_model(self, path, extra)
+        return model_io.save_model(self, path, extra)
 
     @classmethod
     def load(cls, path) -> "SSMModel":
         """Read a model file (:func:`.model_io.load_model`); raises SSMFileError for another
         kind or variant, a bad file, or arrays that do not fit the header's dimensions."""
-        from .model_io import load_model
-        return load_model(path, None if cls is SSMModel else cls)
+        return model_io.load_model(path, CLASSES, None if cls is SSMModel else cls)
 
     def __repr__(self) -> str:
         fitted = " (fitted)" if hasattr(self, "V0_") else ""
