@@ -55,8 +55,7 @@ LQR_PRESETS: dict[str, dict] = {
     "short_arm": dict(Qz=10.0, Ru=1.5),
     "long_arm": dict(Qz=100.0, Ru=0.01),
 }
-# the paper's Koopman Ru in its arms' MPC (section 6), where it differs from the aSSM's
-PAPER_MPC_RU = {"short_arm": 1.5, "long_arm": 0.01}
+
 
 
 # -- fitting ---------------------------------------------------------------------------------
@@ -329,17 +328,16 @@ def koopman_lqr(env_id: str, **overrides) -> KoopmanLQR:
 
 
 def koopman_mpc(env_id: str, preset: str = "paper", **overrides):
-    """The ``koopman-mpc`` entry: the shipped linear model on the MPC core with the aSSM's
-    horizon and weights for the env's (robot, task family) (``controllers.mpc.closed_loop``)
-    and G Gamma as the input-cost centre (``input_cost="target"``). The default "paper"
-    preset is the seed's comparison (the same Qz, Ru for every model on the trunk; the
-    paper's Koopman Ru on the arms: short 1.5, long 0.01); ``preset="tuned"`` takes the
-    aSSM's tuned row unchanged."""
+    """The ``koopman-mpc`` entry: the shipped linear model on the MPC core with the Koopman
+    row of the closed-loop table for the env's (robot, task family)
+    (``controllers.mpc.closed_loop(..., model="koopman")``). The default "paper" preset is
+    the seed's comparison (the aSSM's Qz, Ru on the trunk; the paper's Koopman Ru on the
+    arms: short 1.5, long 0.01) with G Gamma as the input-cost centre; ``preset="tuned"``
+    is the Koopman MPC's own best setting of the recorded sweep
+    (``benchmarks/mpc_sweep.py``)."""
     from controllers.mpc import MPC, closed_loop, env_family
     robot, family = env_family(env_id)
-    settings = closed_loop(robot, family, preset).settings.replace(input_cost="target")
-    if preset == "paper" and robot in PAPER_MPC_RU:
-        settings = settings.replace(Ru=PAPER_MPC_RU[robot])
+    settings = closed_loop(robot, family, preset, model="koopman").settings
     return MPC(load_koopman(robot), settings, name="koopman-mpc", **overrides)
 
 

@@ -537,15 +537,16 @@ def load_tpwl(path=None) -> TPWLModel:
 
 def tpwl_mpc(env_id: str, preset: str = "paper", **overrides):
     """The ``tpwl`` entry (trunk tracks only): the shipped set on the MPC core with the
-    aSSM's horizon and weights for the track's task family (``controllers.mpc.closed_loop``);
-    the input cost is the total input (TPWL has no static map). Privileged. The default
-    "paper" preset is the seed's comparison (Qz = I, Ru = 1e-3 I for every trunk model);
-    ``preset="tuned"`` takes the aSSM's tuned row (Ru = 1e-5)."""
+    TPWL row of the closed-loop table for the track's task family
+    (``controllers.mpc.closed_loop(..., model="tpwl")``: the total input cost, as TPWL has
+    no static map). Privileged. The default "paper" preset is the seed's comparison
+    (Qz = I, Ru = 1e-3 I for every trunk model); ``preset="tuned"`` is TPWL's row of the
+    recorded sweep (``benchmarks/mpc_sweep.py``)."""
     from controllers.mpc import MPC, closed_loop, env_family
     robot, family = env_family(env_id)
     if robot != "trunk":
         raise ValueError(f"TPWL needs the FE model: trunk tracks only, not {env_id!r}")
-    settings = closed_loop(robot, family, preset).settings.replace(input_cost="total")
+    settings = closed_loop(robot, family, preset, model="tpwl").settings
     return MPC(load_tpwl(), settings, name="tpwl", **overrides)
 
 

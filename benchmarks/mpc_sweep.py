@@ -1,32 +1,55 @@
-"""The recorded sweep that chooses the MPC's "tuned" settings, on training tasks only.
+"""The recorded sweep that chooses each MPC model's "tuned" settings, on training tasks only.
 
-    python benchmarks/mpc_sweep.py --robot trunk                     # ~5 min on 2 cores
-    python benchmarks/mpc_sweep.py --robot trunk --family obstacles
+    python benchmarks/mpc_sweep.py --robot double_pendulum      # 240 episodes, ~16 min on 1 core
+    python benchmarks/mpc_sweep.py --robot short_arm            # 240 episodes, ~17 min on 1 core
+    python benchmarks/mpc_sweep.py --robot long_arm             # 200 episodes, ~15 min on 1 core
+    python benchmarks/mpc_sweep.py --robot trunk                                  # free, first
+    python benchmarks/mpc_sweep.py --robot trunk --family obstacles  # from each model's free row
     python benchmarks/mpc_sweep.py --robot trunk --family planar     # the planar row's cost
     python benchmarks/mpc_sweep.py --robot trunk --family above      # a check: out of reach
-    python benchmarks/mpc_sweep.py --robot short_arm --n-jobs 2
 
-Protocol (the same for every robot and every model variant, so no variant is favoured):
-the tasks are seeds of the robot's random-target task (``*-Random-v0``'s generator,
-seeds 101, 102, ...), never the seven evaluation tracks; for the trunk's other families
-the same bowl tracks changed as the family asks: "obstacles" at the constrained family's
-speed (21.8 mm/s) with five spheres cut into them as the Pacman-with-obstacles recipe
-places them; "planar" scored in x-y with the target in the plane z = 0 (below the bowl
-off centre, as a planar track has it); "above" lifted 10 mm out of the static bowl.
-Every setting of the grid runs every aSSM variant (adiabatic, first, zeroth order) on
-every seed; a variant's score of a setting is its median ISE over the seeds divided by
-its best median ISE over the grid; a setting's score is the geometric mean over the
-variants (a diverged run counts as an infinite ISE; obstacles family: a seed with a
-violation deeper than 0.05 mm counts as failed, and the share of failed runs is compared
-first). The setting with the lowest score is chosen among those whose input cost has a
-centre that does not follow the state ("total", the paper's ||u||, or "target", the
-deviation from the model's static input at each target; "static", the deviation from
-the static input of the current state, is swept for the record: see docs/mpc.md), one
-per (robot, family), and written into controllers/mpc/settings.py by hand (its TABLE
-cites this sweep). The planar and above families keep the free row's horizon and Ru and
-sweep the input cost only; "above" is a check with no row of its own. Results go to
-``benchmarks/results/mpc_sweep_<robot>_<family>.csv``; the last lines are the chosen
-settings as name=value.
+Protocol (the same for every robot and every model, so no model is favoured): every
+setting of the robot's grid runs every MPC model (the aSSM "adiabatic", its "first" and
+"zeroth" orders, "koopman", and on the trunk "tpwl") on the same training seeds
+(``--seeds``, default 101-105: the robot's random-target task, ``*-Random-v0``'s
+generator, never the test seeds 200-209 nor the seven evaluation tracks). A model's score
+of a setting is its median ISE over the seeds divided by its own best median ISE over the
+grid (a diverged run counts as an infinite ISE; obstacles family: a seed with a violation
+deeper than 0.05 mm counts as failed, and the share of failed seeds is compared first).
+Each model gets its own best setting, chosen among those whose input cost has a centre
+that does not follow the state ("total", the paper's ||u||, or "target", the deviation
+from the model's static input at each target; "static", the deviation from the static
+input of the current state, drifts where the tracking cost does not look: docs/mpc.md;
+``--input-cost total static target`` sweeps it for the record), and written into
+``controllers/mpc/settings.py`` by hand, one row per (robot, family, model) that cites
+this sweep. The aSSM variants get one row each, as the Koopman MPC and TPWL do: each is
+an entry of the leaderboard, and a row shared by the geometric mean of their scores (the
+earlier protocol) hands a variant a setting that another variant's ISE chose. An input
+cost a model cannot tell from another is run once (the zeroth order's static input is
+the origin's at every state and target: "static" is "target"; Koopman and TPWL have no
+static point: "static" is "total"; TPWL has no static map: no "target").
+
+The spread is the interquartile range of the ISE over the seeds (``iqr_rel``: IQR /
+median), and the choice's stability is the number of seeds that can be left out without
+changing it (``loo``: the choice on the other seeds, seed by seed). Results:
+``benchmarks/results/mpc_sweep_<robot>_<family>.csv`` (one row per episode, with its
+``wall_s``) and ``..._summary.csv`` (one row per model and setting); the last lines are
+each model's choice as name=value, and the sweep's cost.
+
+Families (trunk only): the same training tracks changed as the family asks. "obstacles"
+at the constrained family's speed (21.8 mm/s) with five spheres cut into them as the
+Pacman-with-obstacles recipe places them, each model at its free row's Ru with the paper's
+0.05 s horizon, the margin and the input cost swept; "planar" scored in x-y with the
+target in the plane z = 0 (below the bowl off centre, as a planar track has it), each
+model at its free row's horizon and Ru, the input cost swept; "above" lifted 10 mm out of
+the static bowl, a check with no row of its own. So the trunk's free rows go into the
+table before its obstacles and planar sweeps run.
+
+Cost (measured on this project's 2-core machine with other work beside it, one job): an
+episode of the sweep's tasks takes 3-6 s on the pendulum and the arms; the grids are
+sized so that a robot's whole free sweep (every model, 5 seeds) is 200-240 episodes,
+15-17 min at ``--n-jobs 1`` (about half at ``--n-jobs 2``). The trunk's FE episodes
+(TRUNK_COST below) are measured but not swept here.
 """
 from __future__ import annotations
 
@@ -35,6 +58,7 @@ import csv
 import itertools
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,41 +71,49 @@ from tqdm import tqdm  # noqa: E402
 
 import assm_gym  # noqa: E402,F401
 from assm_gym.tasks import Sphere, SphericalRandom, make_task  # noqa: E402
+from baselines.koopman import load_koopman  # noqa: E402
+from baselines.tpwl import load_tpwl  # noqa: E402
 from controllers import load_pretrained, run_episode  # noqa: E402
 from controllers.assm_mpc import ASSMMPC  # noqa: E402
-from controllers.mpc import closed_loop  # noqa: E402
+from controllers.mpc import MPC, closed_loop  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 ENV = {"double_pendulum": "assm_gym/DoublePendulum-Random-v0", "trunk": "assm_gym/Trunk-Random-v0",
        "short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0"}
 TASK = {"double_pendulum": "pendulum_random", "trunk": "trunk_random",
         "short_arm": "short_arm_random", "long_arm": "long_arm_random"}
-# grids: horizon (control steps) x Ru (per input unit^2) x the input cost ("total" is the
-# paper's ||u||, "static" the deviation from the local static input, "target" from the
-# model's static input at each target; for the zeroth order, whose static input is the
-# origin's, all three are the same), Qz fixed at the paper's (only Qz / Ru matters for a
-# given horizon); obstacles: the margin [workspace units] x the input cost
+SSM_MODELS = ("adiabatic", "first", "zeroth")
+MODELS = {r: SSM_MODELS + ("koopman",) + (("tpwl",) if r == "trunk" else ()) for r in ENV}
+# grids: horizon (control steps) x Ru (per input unit^2) x the input cost, Qz fixed at the
+# paper's (only Qz / Ru matters for a given horizon); each Ru range holds every model's
+# best on a first look at seed 101 (the Koopman MPC's and the zeroth order's lie apart
+# from the aSSM's on some robots); obstacles: the margin [workspace units] x the input cost
+COSTS = ["total", "target"]
 GRID = {
-    "double_pendulum": dict(horizon=[5, 10], Ru=[1e-1, 1e-2, 1e-3],
-                            input_cost=["total", "static", "target"]),
-    "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6],
-                  input_cost=["total", "static", "target"]),
-    "short_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6, 1e-7],
-                      input_cost=["total", "static", "target"]),
-    # the long arm's episodes are the slowest: the paper's 0.1 s horizon only
-    "long_arm": dict(horizon=[5], Ru=[1e-5, 1e-6, 1e-7], input_cost=["total", "static", "target"]),
+    # one horizon: the earlier sweep's 5 and 10 steps were within 1.25x for every aSSM
+    # variant; the Koopman MPC's best Ru lies four decades below the aSSM's
+    "double_pendulum": dict(horizon=[10], Ru=[1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6],
+                            input_cost=COSTS),
+    "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
+    "short_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6], input_cost=COSTS),
+    # the paper's 0.1 s horizon only: the long arm's episodes are the slowest
+    "long_arm": dict(horizon=[5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
 }
 # the random-target generator with fewer Perlin cells over a proportionally shorter
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
            "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=1)}
-OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5], input_cost=["total", "static", "target"])
+OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5], input_cost=COSTS)
+OBSTACLE_HORIZON = 5  # the paper's 0.05 s horizon with constraints (trunk dt = 0.01 s)
 # the check families (planar: x-y scored, the plane z = 0 below the bowl, as a planar
-# track has it; above: the bowl lifted out of reach): the chosen point with each cost
-CHECK_GRID = dict(input_cost=["total", "static", "target"])
+# track has it; above: the bowl lifted out of reach): each model's free row with each cost
+CHECK_GRID = dict(input_cost=COSTS)
 LIFT = 10.0          # [mm] the above family's height over the bowl (reached in the first 2 s)
-VARIANTS = ("adiabatic", "first", "zeroth")
 STATELESS = ("total", "target")   # input costs whose centre does not follow the state
+# the input cost a model runs for each cost of the grid (None: it has none of that kind);
+# the zeroth order's "total" is its "target" too where its one static input is 0 (model_costs)
+SAME_COST = {"zeroth": {"static": "target"}, "koopman": {"static": "total"},
+             "tpwl": {"static": "total", "target": None}}
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run
 
 
@@ -146,86 +178,184 @@ def sweep_tasks(robot: str, family: str, seeds) -> list:
     return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
 
 
-def _episode(robot, family, variant, setting, task):
-    row = closed_loop(robot, "obstacles" if family == "obstacles" else "free")
-    model = load_pretrained(row.recipe, variant, row.interpolation)
-    mpc = ASSMMPC(model, row.settings, **setting)
-    r = run_episode(mpc, ENV[robot], seed=0, options={"task": task})
+def sweep_tasks(robot: str, family: str, seeds) -> list:
+    if family == "planar":
+        return [PlanarBowl(s, **TASK_KW["trunk"]) for s in seeds]
+    if family == "above":
+        return [AboveBowl(s, **TASK_KW["trunk"]) for s in seeds]
+    if family == "obstacles":   # at the speed of the constrained family (Pacman's 21.8 mm/s)
+        return [BowlWithObstacles(s, speed=21.8, **TASK_KW["trunk"]) for s in seeds]
+    return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
+
+
+def model_costs(robot: str, model: str, costs) -> list[str]:
+    """The distinct input costs ``model`` runs for the grid's ``costs`` (SAME_COST; and the
+    zeroth order's "total" is its "target" where its static input, the origin's, is 0)."""
+    same = dict(SAME_COST.get(model, {}))
+    if model == "zeroth":
+        row = closed_loop(robot)
+        if not np.any(load_pretrained(row.recipe, model, row.interpolation).u_s0_):
+            same["total"] = "target"
+    return list(dict.fromkeys(c for c in (same.get(c, c) for c in costs) if c is not None))
+
+
+def model_mpc(robot: str, model: str, settings) -> MPC:
+    """The MPC of one model of the robot (the shipped file the leaderboard's entry uses)."""
+    if model == "koopman":
+        return MPC(load_koopman(robot), settings, name="koopman-mpc")
+    if model == "tpwl":
+        return MPC(load_tpwl(), settings, name="tpwl")
+    row = closed_loop(robot)
+    return ASSMMPC(load_pretrained(row.recipe, model, row.interpolation), settings)
+
+
+def _episode(robot, family, model, setting, task):
+    base = closed_loop(robot, "free", "tuned", model).settings   # the model's own free row
+    if family == "obstacles":
+        base = base.replace(horizon=OBSTACLE_HORIZON)
+    t0, c0 = time.perf_counter(), time.process_time()
+    r = run_episode(model_mpc(robot, model, base.replace(**setting)), ENV[robot], seed=0,
+                    options={"task": task})
     m = r.metrics
-    return {"variant": variant, **setting, "seed": task.seed, "ise": m["ise"],
+    return {"model": model, **setting, "seed": task.seed, "ise": m["ise"],
             "max_violation": m["max_violation"], "violation_ratio": m["violation_ratio"],
             "solve_ms_median": m["solve_ms_median"], "solver_failures": m["solver_failures"],
-            "obstacle_softened": m["obstacle_softened"],
-            "diverged": bool(r.diverged)}
+            "obstacle_softened": m["obstacle_softened"], "diverged": bool(r.diverged),
+            "wall_s": round(time.perf_counter() - t0, 2),
+            "cpu_s": round(time.process_time() - c0, 2)}
 
 
-def score(rows: list[dict], keys: list[str]) -> list[tuple]:
-    """(setting, failed share, score) per setting, best first (the module's protocol)."""
-    settings = sorted({tuple(r[k] for k in keys) for r in rows})
-    med = {}
-    for s in settings:
-        for v in VARIANTS:
-            rs = [r for r in rows if r["variant"] == v and tuple(r[k] for k in keys) == s]
-            if rs:
-                ise = [math.inf if r["diverged"] else r["ise"] for r in rs]
-                med[s, v] = (float(np.median(ise)),
-                             float(np.mean([r["max_violation"] > DEEP or r["diverged"] for r in rs])))
-    best = {v: min(med[s, v][0] for s in settings if (s, v) in med) for v in VARIANTS
-            if any((s, v) in med for s in settings)}
+def summarise(rows: list[dict], keys: list[str]) -> list[dict]:
+    """One record per (model, setting): the median and quartiles of the ISE over the seeds,
+    the failed share, and the score (median / the model's best median over the grid)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["model"],) + tuple(r[k] for k in keys), []).append(r)
     out = []
-    for s in settings:
-        vs = [v for v in best if (s, v) in med]
-        failed = float(np.mean([med[s, v][1] for v in vs]))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            g = float(np.exp(np.mean([np.log(med[s, v][0] / best[v]) for v in vs])))
-        g = g if np.isfinite(g) else math.inf       # a variant diverged on most seeds
-        out.append((s, failed, g))
-    return sorted(out, key=lambda x: (x[1], x[2]))
+    for (model, *setting), rs in groups.items():
+        ise = np.array([math.inf if r["diverged"] else r["ise"] for r in rs], float)
+        q25, med, q75 = (float(np.percentile(ise, q)) if np.all(np.isfinite(ise))
+                         else float(np.quantile(ise, q / 100, method="nearest"))
+                         for q in (25, 50, 75))
+        failed = float(np.mean([r["max_violation"] > DEEP or r["diverged"] for r in rs]))
+        out.append({"model": model, **dict(zip(keys, setting)), "n_seeds": len(rs),
+                    "median_ise": med, "q25_ise": q25, "q75_ise": q75,
+                    "iqr_rel": (q75 - q25) / med if 0 < med < math.inf else math.nan,
+                    "failed_share": failed})
+    best = {}
+    for s in out:
+        best[s["model"]] = min(best.get(s["model"], math.inf), s["median_ise"])
+    for s in out:
+        b = best[s["model"]]
+        s["score"] = s["median_ise"] / b if 0 < b < math.inf else math.inf
+    return sorted(out, key=lambda s: (s["model"], s["failed_share"], s["score"]))
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robot", choices=sorted(ENV), required=True)
-    ap.add_argument("--family", choices=("free", "obstacles", "planar", "above"), default="free")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
-    ap.add_argument("--n-jobs", type=int, default=1)
-    args = ap.parse_args(argv)
-    if args.family != "free" and args.robot != "trunk":
-        ap.error(f"the {args.family} family exists for the trunk only")
-    grid = {"obstacles": OBSTACLE_GRID, "planar": CHECK_GRID, "above": CHECK_GRID}.get(
-        args.family, GRID[args.robot])
-    keys = list(grid)
-    settings = [dict(zip(keys, vals)) for vals in itertools.product(*grid.values())]
-    tasks = sweep_tasks(args.robot, args.family, args.seeds)
-    jobs = [(args.robot, args.family, v, s, t) for s in settings for v in VARIANTS for t in tasks]
-    rows = list(tqdm(Parallel(n_jobs=args.n_jobs, return_as="generator")(
-        delayed(_episode)(*j) for j in jobs), total=len(jobs), desc="episodes"))
-    out = HERE / "results" / f"mpc_sweep_{args.robot}_{args.family}.csv"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".csv.tmp")
+def choose(summary: list[dict], model: str) -> dict | None:
+    """The model's chosen record: the fewest failed seeds, then the lowest score, among the
+    settings whose input cost does not follow the state (``None`` if it has none)."""
+    ok = [s for s in summary if s["model"] == model and s.get("input_cost", "total") in STATELESS]
+    return min(ok, key=lambda s: (s["failed_share"], s["score"]), default=None)
+
+
+def leave_one_out(rows: list[dict], keys: list[str], model: str, chosen: dict) -> int:
+    """How many seeds can be left out, one at a time, without changing the model's choice."""
+    seeds = sorted({r["seed"] for r in rows})
+    same = 0
+    for s in seeds:
+        c = choose(summarise([r for r in rows if r["seed"] != s], keys), model)
+        same += c is not None and all(c[k] == chosen[k] for k in keys)
+    return same
+
+
+def _write(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_suffix(".csv.tmp")
     with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, out)
-    print(f"{args.robot} / {args.family}: median ISE over seeds {args.seeds} per variant")
-    print(" | ".join(keys + list(VARIANTS) + ["failed share", "score"]))
-    ranked = score(rows, keys)
-    for s, failed, g in ranked:
-        meds = []
-        for v in VARIANTS:
-            ise = [r["ise"] for r in rows if r["variant"] == v and tuple(r[k] for k in keys) == s]
-            meds.append(f"{np.median(ise):.4g}")
-        print(" | ".join([str(x) for x in s] + meds + [f"{failed:.2f}", f"{g:.3f}"]))
-    print(f"wrote {out}")
-    # "static" is swept for the record only: its centre, the static input of the state
-    # the robot is in, follows the state, so input directions the tracking cost does not
-    # see (redundant inputs, unscored axes, unreachable targets) drift (docs/mpc.md);
-    # "total" and "target" have centres that do not depend on the state
-    chosen = next(s for s, _, _ in ranked
-                  if "input_cost" not in keys or s[keys.index("input_cost")] in STATELESS)
-    for k, v in zip(keys, chosen):
-        print(f"chosen_{k}={v}")
+    os.replace(tmp, path)
+
+
+def _fmt(x) -> str:
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="\n".join(__doc__.splitlines()[1:10]))
+    ap.add_argument("--robot", choices=sorted(ENV), required=True)
+    ap.add_argument("--family", choices=("free", "obstacles", "planar", "above"), default="free")
+    ap.add_argument("--models", nargs="+", help="a subset of the robot's MPC models "
+                    "(default: all of them, the protocol)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102, 103, 104, 105],
+                    help="training seeds of the random-target generator (never 200-209)")
+    ap.add_argument("--input-cost", nargs="+", choices=("total", "static", "target"),
+                    help="the grid's input costs (default: total target)")
+    ap.add_argument("--n-jobs", type=int, default=1)
+    ap.add_argument("--out", type=Path, help="the per-episode CSV (default: "
+                    "benchmarks/results/mpc_sweep_<robot>_<family>.csv; the summary beside it)")
+    args = ap.parse_args(argv)
+    if args.family != "free" and args.robot != "trunk":
+        ap.error(f"the {args.family} family exists for the trunk only")
+    if any(200 <= s <= 209 for s in args.seeds):
+        ap.error("seeds 200-209 are the test set: choose no setting on them")
+    models = args.models or list(MODELS[args.robot])
+    if bad := sorted(set(models) - set(MODELS[args.robot])):
+        ap.error(f"unknown models for {args.robot}: {bad}; known: {MODELS[args.robot]}")
+    grid = dict({"obstacles": OBSTACLE_GRID, "planar": CHECK_GRID, "above": CHECK_GRID}.get(
+        args.family, GRID[args.robot]))
+    if args.input_cost:
+        grid["input_cost"] = args.input_cost
+    keys = list(grid)
+    tasks = sweep_tasks(args.robot, args.family, args.seeds)
+    jobs = []
+    for m in models:
+        g = dict(grid, input_cost=model_costs(args.robot, m, grid["input_cost"]))
+        jobs += [(args.robot, args.family, m, dict(zip(keys, vals)), t)
+                 for vals in itertools.product(*g.values()) for t in tasks]
+    t0, c0 = time.perf_counter(), time.process_time()
+    rows = list(tqdm(Parallel(n_jobs=args.n_jobs, return_as="generator")(
+        delayed(_episode)(*j) for j in jobs), total=len(jobs), desc="episodes"))
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: this process's
+    out = args.out or HERE / "results" / f"mpc_sweep_{args.robot}_{args.family}.csv"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    summary = summarise(rows, keys)
+    chosen = {m: choose(summary, m) for m in models}
+    for s in summary:
+        s["chosen"] = s is chosen[s["model"]]
+    _write(out, rows)
+    _write(out.with_name(out.stem + "_summary.csv"), summary)
+    print(f"{args.robot} / {args.family}: ISE over seeds {args.seeds} per model, best first")
+    cols = keys + ["median_ise", "q25_ise", "q75_ise", "iqr_rel", "failed_share", "score"]
+    for m in models:
+        print(f"-- {m}")
+        print(" | ".join(cols))
+        for s in (s for s in summary if s["model"] == m):
+            print(" | ".join(_fmt(s[c]) for c in cols) + (" <- chosen" if s["chosen"] else ""))
+    print(f"wrote {out} and its summary")
+    for m in models:
+        c = chosen[m]
+        if c is None:
+            print(f"{m}_chosen=none")
+            continue
+        for k in keys:
+            print(f"{m}_{k}={c[k]}")
+            vals = grid[k]
+            if isinstance(c[k], (int, float)) and len(vals) > 1 and c[k] in (min(vals), max(vals)):
+                print(f"{m}_{k}_at_grid_edge=True")
+        print(f"{m}_score={c['score']:.3f}")
+        print(f"{m}_median_ise={c['median_ise']:.4g}")
+        print(f"{m}_iqr_ise={c['q75_ise'] - c['q25_ise']:.4g}")
+        print(f"{m}_iqr_rel={c['iqr_rel']:.3f}")
+        print(f"{m}_failed_share={c['failed_share']:.2f}")
+        print(f"{m}_loo_same={leave_one_out(rows, keys, m, c)}/{len(args.seeds)}")
+    print(f"episodes={len(rows)}")
+    print(f"wall_s={wall:.0f}")
+    print(f"s_per_episode={wall / len(rows):.2f}")
+    if args.n_jobs == 1:    # the workers' time is not this process's
+        print(f"cpu_s={cpu:.0f}")
 
 
 if __name__ == "__main__":

@@ -80,10 +80,10 @@ def pretrained_mpc(recipe: str | None = None, variant: str = "adiabatic",
                    family: str = "free", preset: str = "tuned", **overrides) -> MPC:
     """The aSSM MPC on a shipped model with the closed-loop table's settings.
 
-    ``pretrained_mpc(robot="trunk", family="obstacles")`` takes the model and settings of
-    that row of :data:`controllers.mpc.settings.TABLE`; ``recipe`` / ``interpolation``
-    (e.g. ``"trunk_4d"``, ``"qpr"``) pick another shipped model of the robot (a recipe
-    implies its robot); ``overrides`` change settings by flat name.
+    ``pretrained_mpc(robot="trunk", family="obstacles")`` takes the model and the
+    variant's settings of that row of :data:`controllers.mpc.settings.TABLE`; ``recipe`` /
+    ``interpolation`` (e.g. ``"trunk_4d"``, ``"qpr"``) pick another shipped model of the
+    robot (a recipe implies its robot); ``overrides`` change settings by flat name.
     """
     from .ssm.pretrained import RECIPES, load_pretrained
     if robot is None:
@@ -91,6 +91,6 @@ def pretrained_mpc(recipe: str | None = None, variant: str = "adiabatic",
             raise TypeError("pretrained_mpc needs a recipe or a robot")
         robot = next((r for r, recipes in RECIPES.items()
                       if recipe == r or any(recipe == p for p, _ in recipes)), recipe)
-    row = closed_loop(robot, family, preset)
+    row = closed_loop(robot, family, preset, model=variant)
     model = load_pretrained(recipe or row.recipe, variant, interpolation or row.interpolation)
     return ASSMMPC(model, row.settings, **overrides)

@@ -1,21 +1,26 @@
-"""The one table of closed-loop settings: (robot, task family, preset) -> model and MPC settings.
+"""The one table of closed-loop settings: (robot, task family, preset, model) -> MPC settings.
 
-Every MPC entry of the leaderboard, every benchmark and :func:`controllers.pretrained_mpc`
-take their settings from :data:`TABLE` through :func:`closed_loop`. Task families:
-"free" (no workspace constraints) and "obstacles" (spherical obstacles), as the paper
-distinguishes them (a 0.02 s horizon without constraints, 0.05 s with), and "planar" (a
-task that scores only some workspace axes, ``Task.scored_axes``; the figure-8). A robot
-without a row for a family uses its "free" row. Presets:
+Every MPC entry of the leaderboard, every benchmark, :func:`controllers.pretrained_mpc` and
+the baselines on the core (``koopman_mpc``, ``tpwl_mpc``) take their settings from
+:data:`TABLE` through :func:`closed_loop`. Task families: "free" (no workspace
+constraints) and "obstacles" (spherical obstacles), as the paper distinguishes them (a
+0.02 s horizon without constraints, 0.05 s with), and "planar" (a task that scores only
+some workspace axes, ``Task.scored_axes``; the figure-8). A robot without a row for a
+family uses its "free" row. Models (:data:`MODELS`, the planning models' ``variant``
+labels): the aSSM ("adiabatic") and its "first" and "zeroth" orders, "koopman" (the
+Koopman MPC) and "tpwl" (trunk only); each has its own settings in a row, and a model a
+row lacks raises (no model borrows another's settings). Presets:
 
-- "paper": the paper's settings (its closed-loop sections: trunk Qz = I, Ru = 1e-3 I; short arm horizon
-  0.1 s, Qz = 10 I, Ru = 0.8 I; long arm horizon 0.1 s, Qz = 100 I, Ru = 0.5 I);
+- "paper": the paper's settings (its closed-loop sections: trunk Qz = I, Ru = 1e-3 I for
+  every model; short arm horizon 0.1 s, Qz = 10 I, Ru = 0.8 I, Koopman 1.5 I; long arm
+  horizon 0.1 s, Qz = 100 I, Ru = 0.5 I, Koopman 0.01 I);
 - "tuned": chosen by the recorded sweep on the robots' random-target tasks
-  (``python benchmarks/mpc_sweep.py``), never on the evaluation tracks; the same
-  protocol and the same settings for every model variant of a robot.
+  (``python benchmarks/mpc_sweep.py``), never on the evaluation tracks: the same protocol,
+  the same grid and the same training seeds for every model, each model its own best
+  setting.
 
-``recipe`` and ``interpolation`` name the shipped aSSM model the row is for
-(``controllers.load_pretrained``); a baseline on the MPC core takes the row's
-:class:`~controllers.mpc.controller.MPCSettings` (its horizon and weights) unchanged.
+``recipe`` and ``interpolation`` name the shipped aSSM model of the robot
+(``controllers.load_pretrained``), the one its aSSM rows were swept with.
 """
 from __future__ import annotations
 
@@ -25,11 +30,12 @@ from .controller import MPCSettings
 
 FAMILIES = ("free", "planar", "obstacles")
 PRESETS = ("tuned", "paper")
+MODELS = ("adiabatic", "first", "zeroth", "koopman", "tpwl")
 
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """One row: the shipped aSSM model and the MPC settings for a (robot, family, preset)."""
+    """One model's settings for a (robot, family, preset), with the robot's shipped aSSM."""
 
     recipe: str
     interpolation: str
@@ -40,44 +46,82 @@ def _s(**flat) -> MPCSettings:
     return MPCSettings().replace(**flat)
 
 
-TABLE: dict[tuple[str, str, str], ClosedLoop] = {
-    # the pendulum (no paper setting; "paper" repeats "tuned"): its 2D SSM moves the tip along
-    # one mode shape within a horizon, so the learned static map carries the rest
-    # (input_cost="target"); benchmarks/results/mpc_sweep_double_pendulum_free.csv: horizon
-    # {5, 10} x Ru {1e-1, 1e-2, 1e-3} x input cost (score 1.00; total 9.33 at the same point)
-    ("double_pendulum", "free", "tuned"): ClosedLoop(
+def _row(recipe: str, interpolation: str, **by_model: MPCSettings) -> dict[str, ClosedLoop]:
+    return {m: ClosedLoop(recipe, interpolation, s) for m, s in by_model.items()}
+
+
+def _paper(recipe: str, interpolation: str, s: MPCSettings, koopman_Ru=None,
+           tpwl: bool = False) -> dict[str, ClosedLoop]:
+    """The paper's settings: the same for every aSSM variant (and TPWL, with the total
+    input, as it has no static map); Koopman with G Gamma as the input-cost centre and
+    the paper's own Ru where it has one."""
+    koop = s.replace(input_cost="target", Ru=s.cost.Ru if koopman_Ru is None else koopman_Ru)
+    extra = {"tpwl": s.replace(input_cost="total")} if tpwl else {}
+    return _row(recipe, interpolation, adiabatic=s, first=s, zeroth=s, koopman=koop, **extra)
+
+
+# the trunk's rows before the sweep per model: the one row the earlier protocol chose for
+# all three aSSM variants (the geometric mean of their scores), Koopman with the target cost
+# and TPWL with the total cost at its horizon and Ru; rerun the trunk's sweeps
+# (benchmarks/mpc_sweep.py's docstring) to give each model its own
+_TRUNK_FREE = _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")
+_TRUNK_PLANAR = _TRUNK_FREE.replace(input_cost="total")
+_TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=0.5)
+
+TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
+    # DOUBLE_PENDULUM_TUNED
+    ("double_pendulum", "free", "tuned"): _row(
+        "double_pendulum", "qpr",
+        adiabatic=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target"),
+        first=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target"),
+        zeroth=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target"),
+        koopman=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
+    # the pendulum has no paper setting: the one row the earlier protocol chose for all models
+    ("double_pendulum", "free", "paper"): _paper(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
-    ("double_pendulum", "free", "paper"): ClosedLoop(
-        "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
-    # benchmarks/results/mpc_sweep_trunk_free.csv: the best setting of horizon {2, 5} x
-    # Ru {1e-3 .. 1e-6} x input cost {total, target} (score 1.00; the paper's total cost
-    # 1.57 at the same horizon and Ru): Ru penalises the deviation from the model's own
-    # static input at each target (docs/mpc.md, "The static-height bias")
-    ("trunk", "free", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")),
+    # benchmarks/results/mpc_sweep_trunk_free.csv (the earlier protocol: the best setting of
+    # horizon {2, 5} x Ru {1e-3 .. 1e-6} x input cost {total, target} for the three aSSM
+    # variants together, score 1.00; the paper's total cost 1.57 at the same horizon and
+    # Ru): Ru penalises the deviation from the model's own static input at each target
+    # (docs/mpc.md, "The static-height bias")
+    ("trunk", "free", "tuned"): _row(
+        "trunk_5d", "midw", adiabatic=_TRUNK_FREE, first=_TRUNK_FREE, zeroth=_TRUNK_FREE,
+        koopman=_TRUNK_FREE, tpwl=_TRUNK_FREE.replace(input_cost="total")),
     # benchmarks/results/mpc_sweep_trunk_planar.csv: the free row's horizon and Ru, the input
     # cost chosen on planar training tracks (x-y scored, z = 0 below the bowl): total 1.00,
     # target 1.17
-    ("trunk", "planar", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="total")),
+    ("trunk", "planar", "tuned"): _row(
+        "trunk_5d", "midw", adiabatic=_TRUNK_PLANAR, first=_TRUNK_PLANAR, zeroth=_TRUNK_PLANAR,
+        koopman=_TRUNK_PLANAR.replace(input_cost="target"), tpwl=_TRUNK_PLANAR),
     # the free row with the paper's 0.05 s horizon; the margin and the input cost from
     # benchmarks/results/mpc_sweep_trunk_obstacles.csv (the fewest runs deeper than 0.05 mm,
     # then the score: target 1.47, total 1.81 at 0.5 mm)
-    ("trunk", "obstacles", "tuned"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target",
-                               obstacle_margin=0.5)),
-    ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
-    ("trunk", "obstacles", "paper"): ClosedLoop(
-        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
-    # benchmarks/results/mpc_sweep_short_arm_free.csv: the best setting of horizon {5, 10} x
-    # Ru {1e-4 .. 1e-7} x input cost {total, target} (score 1.63; total at horizon 5 4.61)
-    ("short_arm", "free", "tuned"): ClosedLoop(
-        "short_arm_4d", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target")),
-    ("short_arm", "free", "paper"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8)),
-    # benchmarks/results/mpc_sweep_long_arm_free.csv (horizon 5; Ru 1e-5 .. 1e-7 x input cost:
-    # total 1.001, target 1.008 at Ru 1e-5)
-    ("long_arm", "free", "tuned"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-5)),
-    ("long_arm", "free", "paper"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5)),
+    ("trunk", "obstacles", "tuned"): _row(
+        "trunk_5d", "midw", adiabatic=_TRUNK_OBSTACLES, first=_TRUNK_OBSTACLES,
+        zeroth=_TRUNK_OBSTACLES, koopman=_TRUNK_OBSTACLES,
+        tpwl=_TRUNK_OBSTACLES.replace(input_cost="total")),
+    ("trunk", "free", "paper"): _paper("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3),
+                                       tpwl=True),
+    ("trunk", "obstacles", "paper"): _paper(
+        "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft"), tpwl=True),
+    # SHORT_ARM_TUNED
+    ("short_arm", "free", "tuned"): _row(
+        "short_arm_4d", "qpr",
+        adiabatic=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target"),
+        first=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target"),
+        zeroth=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target"),
+        koopman=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target")),
+    ("short_arm", "free", "paper"): _paper("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8),
+                                           koopman_Ru=1.5),
+    # LONG_ARM_TUNED
+    ("long_arm", "free", "tuned"): _row(
+        "long_arm_4d", "qpr",
+        adiabatic=_s(horizon=5, Qz=100.0, Ru=1e-5),
+        first=_s(horizon=5, Qz=100.0, Ru=1e-5),
+        zeroth=_s(horizon=5, Qz=100.0, Ru=1e-5),
+        koopman=_s(horizon=5, Qz=100.0, Ru=1e-5, input_cost="target")),
+    ("long_arm", "free", "paper"): _paper("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5),
+                                          koopman_Ru=0.01),
 }
 
 
@@ -100,14 +144,23 @@ def env_family(env_id: str) -> tuple[str, str]:
     return robot, task_family(make_task(task))
 
 
-def closed_loop(robot: str, family: str = "free", preset: str = "tuned") -> ClosedLoop:
-    """The row for ``robot``; a robot without an "obstacles" row uses its "free" one."""
+def closed_loop(robot: str, family: str = "free", preset: str = "tuned",
+                model: str = "adiabatic") -> ClosedLoop:
+    """The settings of ``model`` (one of :data:`MODELS`) for ``robot``; a robot without a
+    row for ``family`` uses its "free" one. Raises KeyError for an unknown robot or a
+    model the row has no settings for (no model falls back to another's)."""
     if family not in FAMILIES:
         raise ValueError(f"family must be one of {FAMILIES}, got {family!r}")
     if preset not in PRESETS:
         raise ValueError(f"preset must be one of {PRESETS}, got {preset!r}")
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
     for key in ((robot, family, preset), (robot, "free", preset)):
         if key in TABLE:
-            return TABLE[key]
+            row = TABLE[key]
+            if model not in row:
+                raise KeyError(f"no {preset} settings for the {model} model on {robot} "
+                               f"({key[1]} row); it has: {sorted(row)}")
+            return row[model]
     robots = sorted({r for r, _, _ in TABLE})
     raise KeyError(f"no closed-loop settings for robot {robot!r}; known: {robots}")
