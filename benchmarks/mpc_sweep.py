@@ -85,9 +85,10 @@ TASK = {"double_pendulum": "pendulum_random", "trunk": "trunk_random",
 SSM_MODELS = ("adiabatic", "first", "zeroth")
 MODELS = {r: SSM_MODELS + ("koopman",) + (("tpwl",) if r == "trunk" else ()) for r in ENV}
 # grids: horizon (control steps) x Ru (per input unit^2) x the input cost, Qz fixed at the
-# paper's (only Qz / Ru matters for a given horizon); each Ru range holds every model's
-# best on a first look at seed 101 (the Koopman MPC's and the zeroth order's lie apart
-# from the aSSM's on some robots); obstacles: the margin [workspace units] x the input cost
+# paper's (only Qz / Ru matters for a given horizon); the Ru ranges are wide enough for
+# the model whose best lies furthest from the aSSM's (the Koopman MPC's, the zeroth
+# order's), and a choice on a grid's edge is printed as <model>_<key>_at_grid_edge=True
+# (then widen that grid); obstacles: the margin [workspace units] x the input cost
 COSTS = ["total", "target"]
 GRID = {
     # one horizon: the earlier sweep's 5 and 10 steps were within 1.25x for every aSSM

@@ -124,15 +124,16 @@ ENTRIES: dict[str, Entry] = {e.name: e for e in [
     # needs cheap statics: the trunk's Newton static solve (seconds) rules it out there
     Entry("quasi-static-pd", lambda env_id: QuasiStaticPD(), PENDULUM + ARMS, privileged=True,
           models=lambda env_id: []),
-    # the aSSM MPC and its first- and zeroth-order approximations on every track (settings:
-    # controllers/mpc/settings.py), the 4D aSSM on the planar figure-8, the paper's settings
+    # the aSSM MPC and its first- and zeroth-order approximations on every track (each its
+    # own row of controllers/mpc/settings.py; the 4D aSSM on the planar figure-8 with the
+    # aSSM's), the paper's settings
     _assm_entry("assm-mpc", "adiabatic", TRACKS),
     _assm_entry("assm-mpc-first", "first", TRACKS, quick=False),
     _assm_entry("assm-mpc-zeroth", "zeroth", TRACKS),
     _assm_entry("assm-mpc-4d", "adiabatic", ("assm_gym/Trunk-Figure8-v0",), recipe="trunk_4d"),
     _assm_entry("assm-mpc-paper", "adiabatic", TRUNK + ARMS, preset="paper", quick=False),
     # the linear baselines (baselines/): Koopman static pregain by LQR and on the MPC core
-    # with the aSSM's row of the table, TPWL (privileged: it reads the FE state) likewise
+    # with its own row of the table, TPWL (privileged: it reads the FE state) likewise
     Entry("koopman-lqr", lambda env_id: koopman_lqr(env_id), TRACKS, budget=_PROBING,
           family="linear", models=_koopman_file),
     Entry("koopman-mpc", lambda env_id: koopman_mpc(env_id, preset="tuned"), TRACKS,

@@ -179,6 +179,25 @@ def test_mpc_on_the_core_tracks_the_pendulum_and_the_trunk_start():
     assert errs["koopman-mpc"][50:].mean() < errs["zero-input"][50:].mean()
 
 
+def test_koopman_mpc_takes_its_own_row(monkeypatch):
+    """koopman_mpc reads the Koopman row of the closed-loop table, not the aSSM's: a marked
+    Koopman row here, and each preset's row of the shipped table."""
+    from controllers.mpc import TABLE, ClosedLoop, closed_loop
+    env = "assm_gym/LongArm-Spiral-v0"
+    for preset in ("tuned", "paper"):
+        got = kp.koopman_mpc(env, preset=preset).settings
+        assert got == closed_loop("long_arm", "free", preset, model="koopman").settings
+    assert kp.koopman_mpc(env).settings.cost.Ru == 0.01       # the paper's Koopman Ru
+    key = ("long_arm", "free", "tuned")
+    row = dict(TABLE[key])
+    row["koopman"] = ClosedLoop(row["koopman"].recipe, row["koopman"].interpolation,
+                                row["koopman"].settings.replace(horizon=3, Ru=0.123))
+    monkeypatch.setitem(TABLE, key, row)
+    cost = kp.koopman_mpc(env, preset="tuned").settings.cost
+    assert (cost.horizon, cost.Ru) == (3, 0.123)
+    assert closed_loop("long_arm").settings.cost.Ru != 0.123   # the aSSM's row is its own
+
+
 def test_linear_local_model_is_consistent():
     m = kp.load_koopman("trunk")
     loc, y0 = m.localise(np.zeros((2, 3)) + [1.0, 2.0, 3.0], None)

@@ -1,5 +1,7 @@
 """The model-agnostic MPC core: settings, the refactor's equivalence, hard obstacles, robustness."""
+import csv
 from dataclasses import dataclass
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -11,7 +13,7 @@ from assm_gym.tasks import Figure8, PerlinBox, Task, make_task
 from controllers import load_pretrained, run_episode
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel, pretrained_mpc
 from controllers.base import EpisodeSpec
-from controllers.mpc import MPC, MPCSettings, closed_loop, task_family
+from controllers.mpc import MPC, TABLE, ClosedLoop, MPCSettings, closed_loop, task_family
 from controllers.mpc.qp import DirectQP
 
 PENDULUM = "assm_gym/DoublePendulum-Track-v0"
@@ -44,15 +46,18 @@ class _Figure8AllAxes(Figure8):
 
 # the trunk settings the monolithic MPC's PRESETS gave (before the sweep chose new ones)
 OLD_TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5, input_cost="total")
+# the pendulum's row the reference inputs were checked with (before the sweep per model)
+OLD_PENDULUM = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
 
 
 def test_core_reproduces_the_pre_refactor_mpc():
     """Inputs recorded from the monolithic aSSM MPC (commit 713bd47) on the same episodes."""
     ref = np.load(REFERENCE)
     cases = {
-        "pend": (pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, None),
-        "pend_cvxpy": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", backend="cvxpy"),
-                       PENDULUM, None),
+        "pend": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", **OLD_PENDULUM),
+                 PENDULUM, None),
+        "pend_cvxpy": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", backend="cvxpy",
+                                      **OLD_PENDULUM), PENDULUM, None),
         "fig8": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **OLD_TRUNK),
                  "assm_gym/Trunk-Figure8-v0", _Figure8AllAxes()),
         "pacobs": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **{**OLD_TRUNK, "horizon": 5},
@@ -85,6 +90,60 @@ def test_settings_group_and_flat_names():
     assert closed_loop("long_arm", "planar") is closed_loop("long_arm", "free")
     with pytest.raises(KeyError, match="known"):
         closed_loop("octopus")
+
+
+RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+SWEEPS = sorted(RESULTS.glob("mpc_sweep_*_summary.csv"))
+
+
+def test_every_model_has_its_own_row_and_none_borrows_another():
+    """Every tuned row gives each MPC model of its robot settings of its own; a model the
+    row lacks, or an unknown one, raises instead of falling back to the aSSM's."""
+    for (robot, family, preset), row in TABLE.items():
+        want = {"adiabatic", "first", "zeroth", "koopman"} | ({"tpwl"} if robot == "trunk"
+                                                             else set())
+        assert set(row) == want, (robot, family, preset)
+        assert len({(c.recipe, c.interpolation) for c in row.values()}) == 1   # one aSSM per row
+        for model, c in row.items():
+            assert closed_loop(robot, family, preset, model) is c
+    with pytest.raises(KeyError, match="tpwl model on short_arm"):
+        closed_loop("short_arm", "free", "tuned", model="tpwl")
+    with pytest.raises(ValueError, match="model must be one of"):
+        closed_loop("trunk", model="assm-mpc")
+    # the paper's Koopman Ru on the arms is the Koopman row's, not the aSSM's
+    assert closed_loop("short_arm", preset="paper", model="koopman").settings.cost.Ru == 1.5
+    assert closed_loop("short_arm", preset="paper").settings.cost.Ru == 0.8
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.stem for p in SWEEPS])
+def test_tuned_rows_are_the_recorded_sweeps_choices(path):
+    """Each model's tuned row holds the setting its committed sweep chose
+    (benchmarks/mpc_sweep.py: the ``chosen`` record of ..._summary.csv)."""
+    robot, family = path.stem[len("mpc_sweep_"):-len("_summary")].rsplit("_", 1)
+    with open(path) as f:
+        chosen = [r for r in csv.DictReader(f) if r["chosen"] == "True"]
+    assert chosen
+    for r in chosen:
+        if family == "above":          # a check family: no row of its own
+            continue
+        flat = closed_loop(robot, family, "tuned", r["model"]).settings.flat()
+        for key in ("horizon", "Ru", "input_cost", "obstacle_margin"):
+            if key in r:
+                got = flat[key]
+                assert got == type(got)(r[key]), (robot, family, r["model"], key)
+
+
+def test_pretrained_mpc_takes_the_variants_own_row(monkeypatch):
+    """pretrained_mpc (the aSSM entries' factory) reads its variant's row (a marked row here)."""
+    key = ("double_pendulum", "free", "tuned")
+    row = dict(TABLE[key])
+    row["first"] = ClosedLoop(row["first"].recipe, row["first"].interpolation,
+                              row["first"].settings.replace(horizon=3, Ru=0.123))
+    monkeypatch.setitem(TABLE, key, row)
+    first = pretrained_mpc(robot="double_pendulum", variant="first").settings.cost
+    adiabatic = pretrained_mpc(robot="double_pendulum").settings.cost
+    assert (first.horizon, first.Ru) == (3, 0.123)
+    assert (adiabatic.horizon, adiabatic.Ru) != (3, 0.123)
 
 
 def test_every_ssm_variant_is_a_planning_model():

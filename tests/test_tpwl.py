@@ -189,3 +189,14 @@ def test_tpwl_mpc_runs_the_start_of_a_trunk_track():
                        env.unwrapped.robot.tip(), atol=2.0)   # POD tip within 2 mm
     with pytest.raises(ValueError, match="trunk"):
         tpwl.tpwl_mpc("assm_gym/ShortArm-Trifolium-v0")
+
+
+def test_tpwl_mpc_takes_its_own_row(monkeypatch):
+    from controllers.mpc import TABLE, ClosedLoop
+    key = ("trunk", "obstacles", "tuned")
+    row = dict(TABLE[key])
+    row["tpwl"] = ClosedLoop(row["tpwl"].recipe, row["tpwl"].interpolation,
+                             row["tpwl"].settings.replace(obstacle_margin=0.321))
+    monkeypatch.setitem(TABLE, key, row)
+    s = tpwl.tpwl_mpc("assm_gym/Trunk-PacmanObstacles-v0", preset="tuned").settings
+    assert s.obstacles.obstacle_margin == 0.321 and s.cost.input_cost == "total"
