@@ -98,7 +98,7 @@ GRID = {
     "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
     "short_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6], input_cost=COSTS),
     # the paper's 0.1 s horizon only: the long arm's episodes are the slowest
-    "long_arm": dict(horizon=[5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
+    "long_arm": dict(horizon=[5], Ru=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
 }
 # the random-target generator with fewer Perlin cells over a proportionally shorter
 # episode (the same target speed; a sweep of this machine's affordable length)
@@ -269,6 +269,31 @@ def leave_one_out(rows: list[dict], keys: list[str], model: str, chosen: dict) -
     return same
 
 
+def _value(text: str):
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return {"True": True, "False": False}.get(text, text)
+
+
+def rescored(paths, keys: list[str], jobs: list[tuple]) -> list[dict]:
+    """The episodes of earlier per-episode CSVs that ``jobs`` would run (the last copy of
+    each), in the jobs' order; raises naming what is missing."""
+    want = [(m, *(setting[k] for k in keys), task.seed) for _, _, m, setting, task in jobs]
+    found = {}
+    for path in paths:
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                r = {k: _value(v) for k, v in r.items()}
+                key = (r["model"], *(r[k] for k in keys), r["seed"])
+                found[key] = r
+    if missing := [k for k in want if k not in found]:
+        raise SystemExit(f"{len(missing)} episodes are in no CSV given, e.g. {missing[:3]}")
+    return [found[k] for k in want]      # in the order a run would give them
+
+
 def _write(path: Path, rows: list[dict]) -> None:
     tmp = path.with_suffix(".csv.tmp")
     with open(tmp, "w", newline="") as f:
@@ -294,7 +319,12 @@ def main(argv=None) -> None:
                     help="training seeds of the random-target generator (never 200-209)")
     ap.add_argument("--input-cost", nargs="+", choices=("total", "static", "target"),
                     help="the grid's input costs (default: total target)")
+    ap.add_argument("--horizon", type=int, nargs="+", help="the grid's horizons (default: GRID)")
+    ap.add_argument("--Ru", type=float, nargs="+", help="the grid's Ru values (default: GRID)")
     ap.add_argument("--n-jobs", type=int, default=1)
+    ap.add_argument("--rescore", type=Path, nargs="+", metavar="CSV",
+                    help="score the episodes of earlier runs' per-episode CSVs (those in this "
+                    "grid, models and seeds) instead of running them; writes --out")
     ap.add_argument("--out", type=Path, help="the per-episode CSV (default: "
                     "benchmarks/results/mpc_sweep_<robot>_<family>.csv; the summary beside it)")
     args = ap.parse_args(argv)
@@ -307,8 +337,9 @@ def main(argv=None) -> None:
         ap.error(f"unknown models for {args.robot}: {bad}; known: {MODELS[args.robot]}")
     grid = dict({"obstacles": OBSTACLE_GRID, "planar": CHECK_GRID, "above": CHECK_GRID}.get(
         args.family, GRID[args.robot]))
-    if args.input_cost:
-        grid["input_cost"] = args.input_cost
+    for k in ("input_cost", "horizon", "Ru"):
+        if getattr(args, k) and k in grid:
+            grid[k] = getattr(args, k)
     keys = list(grid)
     tasks = sweep_tasks(args.robot, args.family, args.seeds)
     jobs = []
@@ -317,8 +348,11 @@ def main(argv=None) -> None:
         jobs += [(args.robot, args.family, m, dict(zip(keys, vals)), t)
                  for vals in itertools.product(*g.values()) for t in tasks]
     t0, c0 = time.perf_counter(), time.process_time()
-    rows = list(tqdm(Parallel(n_jobs=args.n_jobs, return_as="generator")(
-        delayed(_episode)(*j) for j in jobs), total=len(jobs), desc="episodes"))
+    if args.rescore:
+        rows = rescored(args.rescore, keys, jobs)
+    else:
+        rows = list(tqdm(Parallel(n_jobs=args.n_jobs, return_as="generator")(
+            delayed(_episode)(*j) for j in jobs), total=len(jobs), desc="episodes"))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0   # cpu: this process's
     out = args.out or HERE / "results" / f"mpc_sweep_{args.robot}_{args.family}.csv"
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -353,10 +387,13 @@ def main(argv=None) -> None:
         print(f"{m}_failed_share={c['failed_share']:.2f}")
         print(f"{m}_loo_same={leave_one_out(rows, keys, m, c)}/{len(args.seeds)}")
     print(f"episodes={len(rows)}")
-    print(f"wall_s={wall:.0f}")
-    print(f"s_per_episode={wall / len(rows):.2f}")
-    if args.n_jobs == 1:    # the workers' time is not this process's
-        print(f"cpu_s={cpu:.0f}")
+    # each episode's own CPU time, summed (a machine's cost, whoever else shares it)
+    print(f"episode_cpu_s={sum(r['cpu_s'] for r in rows):.0f}")
+    if not args.rescore:
+        print(f"wall_s={wall:.0f}")
+        print(f"s_per_episode={wall / len(rows):.2f}")
+        if args.n_jobs == 1:    # the workers' time is not this process's
+            print(f"cpu_s={cpu:.0f}")
 
 
 if __name__ == "__main__":
