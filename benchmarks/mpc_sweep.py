@@ -87,8 +87,9 @@ MODELS = {r: SSM_MODELS + ("koopman",) + (("tpwl",) if r == "trunk" else ()) for
 # grids: horizon (control steps) x Ru (per input unit^2) x the input cost, Qz fixed at the
 # paper's (only Qz / Ru matters for a given horizon); the Ru ranges are wide enough for
 # the model whose best lies furthest from the aSSM's (the Koopman MPC's, the zeroth
-# order's), and a choice on a grid's edge is printed as <model>_<key>_at_grid_edge=True
-# (then widen that grid); obstacles: the margin [workspace units] x the input cost
+# order's), and a choice of Ru or margin on a grid's edge is printed as
+# <model>_<key>_at_grid_edge=True (then widen that grid; the horizons are the paper's 0.02,
+# 0.05 and 0.1 s); obstacles: the margin [workspace units] x the input cost
 COSTS = ["total", "target"]
 GRID = {
     # one horizon: the earlier sweep's 5 and 10 steps were within 1.25x for every aSSM
@@ -96,7 +97,7 @@ GRID = {
     "double_pendulum": dict(horizon=[10], Ru=[1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6],
                             input_cost=COSTS),
     "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
-    "short_arm": dict(horizon=[5, 10], Ru=[1e-4, 1e-5, 1e-6], input_cost=COSTS),
+    "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
     # the paper's 0.1 s horizon only: the long arm's episodes are the slowest
     "long_arm": dict(horizon=[5], Ru=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
 }
@@ -116,6 +117,7 @@ STATELESS = ("total", "target")   # input costs whose centre does not follow the
 SAME_COST = {"zeroth": {"static": "target"}, "koopman": {"static": "total"},
              "tpwl": {"static": "total", "target": None}}
 DEEP = 0.05          # [mm] a violation deeper than this fails an obstacles run
+EDGE_KEYS = ("Ru", "obstacle_margin")   # a best value on the grid's edge asks for a wider grid
 
 
 @dataclass(frozen=True)
@@ -378,7 +380,7 @@ def main(argv=None) -> None:
         for k in keys:
             print(f"{m}_{k}={c[k]}")
             vals = grid[k]
-            if isinstance(c[k], (int, float)) and len(vals) > 1 and c[k] in (min(vals), max(vals)):
+            if k in EDGE_KEYS and len(vals) > 1 and c[k] in (min(vals), max(vals)):
                 print(f"{m}_{k}_at_grid_edge=True")
         print(f"{m}_score={c['score']:.3f}")
         print(f"{m}_median_ise={c['median_ise']:.4g}")
