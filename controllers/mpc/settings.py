@@ -69,13 +69,18 @@ _TRUNK_PLANAR = _TRUNK_FREE.replace(input_cost="total")
 _TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=0.5)
 
 TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
-    # DOUBLE_PENDULUM_TUNED
+    # benchmarks/results/mpc_sweep_double_pendulum_free_summary.csv: horizon 10 x Ru {1e-1 ..
+    # 1e-6} x input cost {total, target}, seeds 101-105; median ISE [m^2 s] (IQR / median,
+    # seeds that can be left out without changing the choice): aSSM 0.0336 (0.48, 5/5),
+    # first 0.0355 (0.56, 5/5), zeroth 0.944 (0.03, 4/5), Koopman 8.7e-8 (5.1, 5/5). The
+    # 2D SSM moves the tip along one mode shape within a horizon, so the learned static map
+    # carries the rest ("target"); the linear model's best Ru is three decades lower
     ("double_pendulum", "free", "tuned"): _row(
         "double_pendulum", "qpr",
         adiabatic=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target"),
         first=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target"),
         zeroth=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target"),
-        koopman=_s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
+        koopman=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target")),
     # the pendulum has no paper setting: the one row the earlier protocol chose for all models
     ("double_pendulum", "free", "paper"): _paper(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
@@ -113,13 +118,17 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
         koopman=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target")),
     ("short_arm", "free", "paper"): _paper("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8),
                                            koopman_Ru=1.5),
-    # LONG_ARM_TUNED
+    # benchmarks/results/mpc_sweep_long_arm_free_summary.csv: horizon 5 (the paper's 0.1 s)
+    # x Ru {1e-2 .. 1e-6} x input cost {total, target}, seeds 101-105; median ISE [m^2 s]
+    # (IQR / median, seeds that can be left out without changing the choice): aSSM 0.365
+    # (0.40, 5/5), first 0.715 (0.13, 5/5), zeroth 11.2 (2.3, 2/5: Ru 1e-3 .. 1e-6 within
+    # 1.22x of each other), Koopman 0.0194 (1.5, 5/5)
     ("long_arm", "free", "tuned"): _row(
         "long_arm_4d", "qpr",
-        adiabatic=_s(horizon=5, Qz=100.0, Ru=1e-5),
-        first=_s(horizon=5, Qz=100.0, Ru=1e-5),
-        zeroth=_s(horizon=5, Qz=100.0, Ru=1e-5),
-        koopman=_s(horizon=5, Qz=100.0, Ru=1e-5, input_cost="target")),
+        adiabatic=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target"),
+        first=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target"),
+        zeroth=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target"),
+        koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target")),
     ("long_arm", "free", "paper"): _paper("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5),
                                           koopman_Ru=0.01),
 }
