@@ -1,12 +1,23 @@
 """The recorded sweep that chooses each MPC model's "tuned" settings, on training tasks only.
 
-    python benchmarks/mpc_sweep.py --robot double_pendulum      # 240 episodes, ~16 min on 1 core
-    python benchmarks/mpc_sweep.py --robot short_arm            # 240 episodes, ~17 min on 1 core
-    python benchmarks/mpc_sweep.py --robot long_arm             # 200 episodes, ~15 min on 1 core
-    python benchmarks/mpc_sweep.py --robot trunk                                  # free, first
-    python benchmarks/mpc_sweep.py --robot trunk --family obstacles  # from each model's free row
-    python benchmarks/mpc_sweep.py --robot trunk --family planar     # the planar row's cost
-    python benchmarks/mpc_sweep.py --robot trunk --family above      # a check: out of reach
+    python benchmarks/mpc_sweep.py --robot double_pendulum   # 210 episodes, 12 min of one core
+    python benchmarks/mpc_sweep.py --robot short_arm         # 280 episodes, 14 min
+    python benchmarks/mpc_sweep.py --robot long_arm          # 175 episodes, 9 min
+
+The trunk (not run with this protocol yet: rerun after its physics changes), in this
+order, as its obstacles and planar sweeps start from each model's free row:
+
+    python benchmarks/mpc_sweep.py --robot trunk --models tpwl --seeds 101 --Ru 1e-5 --out t.csv
+        # TPWL's cost first: its two episodes (horizons 2 and 5)
+    python benchmarks/mpc_sweep.py --robot trunk --n-jobs 2          # free: every model
+    # (each model's choice into the trunk's free rows of controllers/mpc/settings.py)
+    python benchmarks/mpc_sweep.py --robot trunk --family obstacles --n-jobs 2
+    python benchmarks/mpc_sweep.py --robot trunk --family planar --n-jobs 2
+    python benchmarks/mpc_sweep.py --robot trunk --family above --n-jobs 2   # a check
+
+Where TPWL is too slow for the whole grid, run the others without it (``--models adiabatic
+first zeroth koopman``), TPWL on its own with ``--out``, and merge the two per-episode
+CSVs with ``--rescore A.csv B.csv`` (the same rows, scores and choices as one run).
 
 Protocol (the same for every robot and every model, so no model is favoured): every
 setting of the robot's grid runs every MPC model (the aSSM "adiabatic", its "first" and
@@ -45,11 +56,15 @@ model at its free row's horizon and Ru, the input cost swept; "above" lifted 10 
 the static bowl, a check with no row of its own. So the trunk's free rows go into the
 table before its obstacles and planar sweeps run.
 
-Cost (measured on this project's 2-core machine with other work beside it, one job): an
-episode of the sweep's tasks takes 3-6 s on the pendulum and the arms; the grids are
-sized so that a robot's whole free sweep (every model, 5 seeds) is 200-240 episodes,
-15-17 min at ``--n-jobs 1`` (about half at ``--n-jobs 2``). The trunk's FE episodes
-(TRUNK_COST below) are measured but not swept here.
+Cost (measured: ``episode_cpu_s``, each episode's CPU time summed; the wall time at
+``--n-jobs 1`` on this project's 2-core machine, shared with other work, was 1.3-2.3x
+that): 3.1-3.4 s an episode on the pendulum and the arms, so a robot's whole free sweep
+(every model, the whole grid, 5 seeds) is 175-280 episodes and 9-14 min of one core
+(about half at ``--n-jobs 2`` on an idle machine). Episodes with a small Ru are the
+slowest (up to 20 s: more SCP iterations). The trunk's free grid is 280 episodes plus
+TPWL's 40; at the earlier protocol's figure (its 144 FE episodes in ~5 min on 2 cores)
+that is ~10 min at ``--n-jobs 2`` before TPWL, whose 28-D subproblems go to Clarabel
+(time one first, above).
 """
 from __future__ import annotations
 
@@ -312,7 +327,7 @@ def _fmt(x) -> str:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="\n".join(__doc__.splitlines()[1:10]))
+                                 epilog=__doc__[__doc__.index("\n"):__doc__.index("Protocol")])
     ap.add_argument("--robot", choices=sorted(ENV), required=True)
     ap.add_argument("--family", choices=("free", "obstacles", "planar", "above"), default="free")
     ap.add_argument("--models", nargs="+", help="a subset of the robot's MPC models "

@@ -109,13 +109,17 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
                                        tpwl=True),
     ("trunk", "obstacles", "paper"): _paper(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft"), tpwl=True),
-    # SHORT_ARM_TUNED
+    # benchmarks/results/mpc_sweep_short_arm_free_summary.csv: horizon {5, 10} x Ru {1e-3 ..
+    # 1e-6} x input cost {total, target}, seeds 101-105; median ISE [m^2 s] (IQR / median,
+    # seeds that can be left out without changing the choice): aSSM 0.00134 (0.33, 5/5;
+    # "target" 5.2x: it is centred on the learned static map, issue 19), first 0.0114
+    # (0.92, 3/5; horizon 5 1.14x), zeroth 0.0474 (1.27, 5/5), Koopman 0.00372 (0.45, 5/5)
     ("short_arm", "free", "tuned"): _row(
         "short_arm_4d", "qpr",
-        adiabatic=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target"),
+        adiabatic=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total"),
         first=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target"),
-        zeroth=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target"),
-        koopman=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target")),
+        zeroth=_s(horizon=5, Qz=10.0, Ru=1e-4, input_cost="target"),
+        koopman=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total")),
     ("short_arm", "free", "paper"): _paper("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8),
                                            koopman_Ru=1.5),
     # benchmarks/results/mpc_sweep_long_arm_free_summary.csv: horizon 5 (the paper's 0.1 s)
