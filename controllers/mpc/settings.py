@@ -112,8 +112,8 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # benchmarks/results/mpc_sweep_short_arm_free_summary.csv: horizon {5, 10} x Ru {1e-3 ..
     # 1e-6} x input cost {total, target}, seeds 101-105; median ISE [m^2 s] (IQR / median,
     # seeds that can be left out without changing the choice): aSSM 0.00134 (0.33, 5/5;
-    # "target" 5.2x: it is centred on the learned static map, issue 19), first 0.0114
-    # (0.92, 3/5; horizon 5 1.14x), zeroth 0.0474 (1.27, 5/5), Koopman 0.00372 (0.45, 5/5)
+    # "target", centred on the learned static map, 5.2x), first 0.0114 (0.92, 3/5;
+    # horizon 5 1.14x), zeroth 0.0474 (1.27, 5/5), Koopman 0.00372 (0.45, 5/5)
     ("short_arm", "free", "tuned"): _row(
         "short_arm_4d", "qpr",
         adiabatic=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total"),
