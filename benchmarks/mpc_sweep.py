@@ -62,9 +62,10 @@ that): 3.1-3.4 s an episode on the pendulum and the arms, so a robot's whole fre
 (every model, the whole grid, 5 seeds) is 175-280 episodes and 9-14 min of one core
 (about half at ``--n-jobs 2`` on an idle machine). Episodes with a small Ru are the
 slowest (up to 20 s: more SCP iterations). The trunk's free grid is 280 episodes plus
-TPWL's 40; at the earlier protocol's figure (its 144 FE episodes in ~5 min on 2 cores)
-that is ~10 min at ``--n-jobs 2`` before TPWL, whose 28-D subproblems go to Clarabel
-(time one first, above).
+TPWL's 40: on the trunk's physics of this commit, seed 101 at horizon 5 and Ru 1e-5, an
+aSSM episode took 4 s of CPU and a TPWL one 15 s (its 28-D subproblems go to Clarabel),
+so ~30 min of one core, ~15 min at ``--n-jobs 2``: TPWL is affordable (time it again
+first, above, after the physics changes).
 """
 from __future__ import annotations
 
