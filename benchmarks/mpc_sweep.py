@@ -37,14 +37,15 @@ this sweep. The aSSM variants get one row each, as the Koopman MPC and TPWL do: 
 an entry of the leaderboard, and a row shared by the geometric mean of their scores (the
 earlier protocol) hands a variant a setting that another variant's ISE chose. An input
 cost a model cannot tell from another is run once (the zeroth order's static input is
-the origin's at every state and target: "static" is "target"; Koopman and TPWL have no
-static point: "static" is "total"; TPWL has no static map: no "target").
+the origin's at every state and target: "static" is "target", and so is "total" where
+that input is 0, as in every shipped model; Koopman and TPWL have no static point:
+"static" is "total"; TPWL has no static map: no "target").
 
 The spread is the interquartile range of the ISE over the seeds (``iqr_rel``: IQR /
 median), and the choice's stability is the number of seeds that can be left out without
-changing it (``loo``: the choice on the other seeds, seed by seed). Results:
+changing it (``<model>_loo_same``: the choice on the other seeds, seed by seed). Results:
 ``benchmarks/results/mpc_sweep_<robot>_<family>.csv`` (one row per episode, with its
-``wall_s``) and ``..._summary.csv`` (one row per model and setting); the last lines are
+``wall_s`` and ``cpu_s``) and ``..._summary.csv`` (one row per model and setting); the last lines are
 each model's choice as name=value, and the sweep's cost.
 
 Families (trunk only): the same training tracks changed as the family asks. "obstacles"
@@ -58,7 +59,7 @@ table before its obstacles and planar sweeps run.
 
 Cost (measured: ``episode_cpu_s``, each episode's CPU time summed; the wall time at
 ``--n-jobs 1`` on this project's 2-core machine, shared with other work, was 1.3-2.3x
-that): 3.1-3.4 s an episode on the pendulum and the arms, so a robot's whole free sweep
+that): 3.0-3.4 s an episode on the pendulum and the arms, so a robot's whole free sweep
 (every model, the whole grid, 5 seeds) is 175-280 episodes and 9-14 min of one core
 (about half at ``--n-jobs 2`` on an idle machine). Episodes with a small Ru are the
 slowest (up to 20 s: more SCP iterations). The trunk's free grid is 280 episodes plus
