@@ -45,8 +45,8 @@ The spread is the interquartile range of the ISE over the seeds (``iqr_rel``: IQ
 median), and the choice's stability is the number of seeds that can be left out without
 changing it (``<model>_loo_same``: the choice on the other seeds, seed by seed). Results:
 ``benchmarks/results/mpc_sweep_<robot>_<family>.csv`` (one row per episode, with its
-``wall_s`` and ``cpu_s``) and ``..._summary.csv`` (one row per model and setting); the last lines are
-each model's choice as name=value, and the sweep's cost.
+``wall_s`` and ``cpu_s``) and ``..._summary.csv`` (one row per model and setting); the
+last lines are each model's choice as name=value, and the sweep's cost.
 
 Families (trunk only): the same training tracks changed as the family asks. "obstacles"
 at the constrained family's speed (21.8 mm/s) with five spheres cut into them as the
