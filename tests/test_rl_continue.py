@@ -186,3 +186,13 @@ def test_where_the_envs_run_does_not_change_training(tmp_path):
         assert model._n_updates == 50
         params.append(_params(model))
     np.testing.assert_array_equal(params[0], params[1])
+
+
+def test_plateau_rule_on_a_curve():
+    """The card's plateau verdict: the last 20% of steps against the best before them."""
+    from baselines.rl.cli import plateau
+    curve = lambda ises: [{"steps": 10_000 * i, "ise": v} for i, v in enumerate(ises)]
+    flat = plateau(curve([10, 5, 3, 2.0, 1.95, 1.9]))     # 1.95 by 40k -> 1.9 at 50k
+    assert flat["reached"] and flat["improvement"] == pytest.approx(1 - 1.9 / 1.95, abs=1e-4)
+    falling = plateau(curve([10, 5, 3, 2.0, 1.5, 1.0]))   # 1.5 by 40k -> 1.0: a third
+    assert not falling["reached"] and falling["improvement"] == pytest.approx(1 / 3, abs=1e-3)

@@ -11,6 +11,8 @@ import signal
 import time
 from pathlib import Path
 
+import numpy as np
+
 from .agents import AGENTS_DIR, agent_path, atomic_write
 from .envs import ROBOTS, robot_name
 from .train import (EVAL_SEEDS, N_ENVS, PRESETS, RUNTIME_DEFAULTS, SAC_DEFAULTS, RunRefused,
@@ -27,9 +29,25 @@ def ship(run_dir: str | Path, robot: str, which: str = "best") -> Path:
     card["evaluations"] = final["evaluations"]        # the whole curve, whichever is shipped
     card["trained_steps"], card["trained_wall_s"] = final["steps"], final["wall_s"]
     card["shipped"] = which
+    card["plateau"] = plateau(final["evaluations"])
     atomic_write(dst, src.read_bytes())
     atomic_write(dst.with_suffix(".json"), (json.dumps(card, indent=1) + "\n").encode())
     return dst
+
+
+def plateau(evaluations: list[dict], share: float = 0.2, tol: float = 0.1) -> dict:
+    """Whether a held-out curve has flattened: the best held-out ISE of the last ``share``
+    of the steps improves on the best before them by less than ``tol`` (relative).
+    Returns {"reached", "improvement", "rule"}."""
+    last = evaluations[-1]["steps"]
+    cut = (1.0 - share) * last
+    before = [e["ise"] for e in evaluations if e["steps"] <= cut]
+    best_before = min(before) if before else float("inf")
+    best_all = min(e["ise"] for e in evaluations)
+    improvement = 1.0 - best_all / best_before if np.isfinite(best_before) else 1.0
+    return {"reached": bool(improvement < tol), "improvement": round(float(improvement), 4),
+            "rule": f"the last {share:.0%} of the steps improve the best held-out ISE by less "
+                    f"than {tol:.0%}"}
 
 
 def _per_robot(key: str, fallback=None) -> str:
@@ -80,7 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                         f"{_per_robot('eval_episodes', len(EVAL_SEEDS))}")
     p.add_argument("--ship", choices=("best", "final"), default=None,
                    help="copy this agent of the run to baselines/agents/ROBOT.zip (+ .json) "
-                        "and plot its curve in benchmarks/figures (default: ship nothing)")
+                        "and plot its curve in benchmarks/figures; with --resume and no "
+                        "--steps, ship the finished run without training (default: ship "
+                        "nothing)")
     return p
 
 
@@ -100,6 +120,11 @@ def main(argv=None) -> None:
         if (run_dir / "checkpoint" / "state.json").exists():
             p.error(f"{run_dir} already holds a run: continue it with --resume, or give "
                     f"another --run-dir")
+    if a.ship and a.resume and a.steps is None:      # ship a finished run as it is
+        from .plots import training_curve
+        dst = ship(run_dir, robot, a.ship)
+        print(f"shipped={dst}\ncurve={training_curve(dst.with_suffix('.json'))}")
+        return
     steps = a.steps or PRESETS[robot]["steps"]
     n_eval = a.eval_episodes or PRESETS[robot].get("eval_episodes", len(EVAL_SEEDS))
     trainer = Trainer(robot, run_dir, seed=a.seed, algo=a.algo, n_envs=a.n_envs,
