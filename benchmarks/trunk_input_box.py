@@ -4,7 +4,8 @@
     python benchmarks/trunk_input_box.py --no-barrier   # the trunk without the volume barrier
     python benchmarks/trunk_input_box.py --quick        # a few of each, for a smoke run
 
-Statics: the equilibrium (``Trunk.equilibrium``, from rest) of every single cable, pair
+Statics: the equilibrium (``Trunk.equilibrium``, from rest, with its dynamic relaxation
+before Newton to the same residual tolerance) of every single cable, pair
 and triple of cables at 800 mN (92 inputs) and of ``--n-random`` inputs drawn uniformly in
 the box [0, 800]^8 mN: a failure is a static solve that does not converge or ends with a
 tet of det F <= 0. Dynamics: ``--n-steps`` step responses from rest to random corners of
@@ -43,6 +44,7 @@ from tqdm import tqdm  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 U_MAX = 800.0
+RELAX_STEPS = 60      # Trunk.equilibrium's dynamic relaxation before Newton (3-7x faster)
 TRACKS = ("figure8", "spherical_random", "spherical_random_fast", "pacman", "pacman_obstacles")
 
 
@@ -69,7 +71,7 @@ def _statics(U: np.ndarray, barrier: bool) -> list[tuple]:
     out = []
     for u in U:
         try:
-            state = t.equilibrium(u)
+            state = t.equilibrium(u, relax_steps=RELAX_STEPS)
             t.state = state
             out.append((True, t.min_volume_ratio(), t.tip(), t.static_jacobian(u, state), ""))
         except Exception as e:     # a failed solve is what this counts

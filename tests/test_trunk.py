@@ -449,3 +449,17 @@ def test_worst_corners_of_the_input_box_hold(trunk, u):
         for _ in range(200):
             plain.step(u)
     trunk.reset()
+
+
+def test_equilibrium_after_relaxation_is_the_same(trunk):
+    """equilibrium(relax_steps=...) (dynamic relaxation, then Newton) lands on the
+    equilibrium the load-stepped Newton finds, and leaves the robot's state alone."""
+    u = np.array([0.0, 0, 500, 0, 0, 300, 0, 0])
+    trunk.reset()
+    before = trunk.state
+    a = trunk.equilibrium(u)
+    b = trunk.equilibrium(u, relax_steps=60)
+    n = 3 * trunk.n_nodes
+    np.testing.assert_allclose(a[:n], b[:n], atol=1e-6)
+    assert np.all(b[n:2 * n] == 0)
+    np.testing.assert_array_equal(trunk.state, before)
