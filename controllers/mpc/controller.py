@@ -3,13 +3,15 @@
 At every control step the :class:`~controllers.mpc.model.PlanningModel` gives the local
 model at the observation and r0; then
 
-    min  sum_{k=1..N} ||z_k - Gamma(t + k dt)||^2_Qz + ||u_k - u_ref,k||^2_Ru (+ ||u_k - u_{k-1}||^2_Rdu)
+    min  sum_{k=1..N} ||z_k + d - Gamma(t + k dt)||^2_Qz + ||u_k - u_ref,k||^2_Ru (+ ||u_k - u_{k-1}||^2_Rdu)
     s.t. r_0 = r0,  r_k = A_d,k r_{k-1} + B_d,k u_k + c_d,k   (backward Euler of the local
          model linearised along the previous iterate), z_k = H_k r_k + g_k,
          u_low <= u_k <= u_high,  ||r_k - rbar_k||_inf <= Delta + s,  s >= 0,
          n_j^T (z_k - c_j) >= rho_j + margin for every spherical obstacle j,
 
-with the trust-region slack s penalised by omega s (docs/methods.md, "The MPC"). Obstacles
+with the trust-region slack s penalised by omega s (docs/methods.md, "The MPC") and d the
+observed tip's offset from the model's tip at r0 (``tip_offset``, offset-free MPC; 0 when
+switched off). Obstacles
 are linearised at the previous iterate's tips (n_j the unit normal there); hard by default,
 softened by one penalised slack only when a subproblem is infeasible (counted). GuSTO: a
 step leaving the trust region raises omega (x ``penalty_growth``), a step whose
@@ -53,6 +55,11 @@ class CostSettings:
             from the local model's static input u_s (no steady offset from holding a
             deflected static state); "target" the deviation from the model's learned
             static input at each target Gamma_k (a quasi-static feedforward).
+        tip_offset: the cost sees the model's tips shifted by the observed offset
+            d = z_observed - z_model(r0) of the current step (offset-free MPC): a reduced
+            model's chart and lift do not return the observed tip off its manifold (the
+            long arm's aSSM by 0.12 m along its closed loop, ``benchmarks/
+            model_vs_koopman.py``); 0 for a model whose state holds the tip (Koopman).
     """
 
     horizon: int = 2
@@ -60,6 +67,7 @@ class CostSettings:
     Ru: float | tuple = 1e-3
     Rdu: float | tuple = 0.0
     input_cost: str = "total"
+    tip_offset: bool = True
 
 
 @dataclass(frozen=True)
@@ -267,7 +275,8 @@ class MPC(Controller):
         cd = cd + Bd @ self._u_c                     # u = u_c + S v
         BdS = Bd * self._S
         Hq = np.einsum("ij,njk->nik", self._Lq, lin.H)
-        gq = (lin.g - gamma) @ self._Lq.T
+        g_cost = lin.g + self._z_offset if self.settings.cost.tip_offset else lin.g
+        gq = (g_cost - gamma) @ self._Lq.T
         # a diverging local model gives finite but absurd data that overflows in the QP
         data = np.concatenate([a.reshape(-1) for a in (Ad, BdS, cd, Hq, gq, r0, r_ref)])
         if not np.all(np.abs(data) < DATA_LIMIT):
@@ -356,7 +365,8 @@ class MPC(Controller):
         if not np.all(np.abs(r_ref) < DATA_LIMIT):     # the local model diverged along the plan
             r_ref = np.tile(r0, (N + 1, 1))
         self._z_offset = np.zeros(spec.n_w)
-        if len(self._obs_rho) and self.settings.obstacles.obstacle_offset:
+        if (len(self._obs_rho) and self.settings.obstacles.obstacle_offset) or (
+                self.settings.cost.tip_offset):
             lin0 = loc.linearise(r0[None], u_ref[:1])
             z0 = lin0.H[0] @ r0 + lin0.g[0]
             d = spec.split(obs)[0] - z0

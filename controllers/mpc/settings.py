@@ -69,10 +69,14 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
     ("trunk", "free", "paper"): ClosedLoop("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3)),
     ("trunk", "obstacles", "paper"): ClosedLoop(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft")),
-    # benchmarks/results/mpc_sweep_short_arm_free.csv: the best setting of horizon {5, 10} x
-    # Ru {1e-4 .. 1e-7} x input cost {total, target} (score 1.63; total at horizon 5 4.61)
+    # horizon and Ru: benchmarks/results/mpc_sweep_short_arm_free.csv (horizon {5, 10} x
+    # Ru {1e-4 .. 1e-7}, with the earlier quadratic-R model and no tip offset). The input
+    # cost on the linear-R model with the tip offset (issue 19), training seeds 101, 102:
+    # total 0.0028 / 0.0016 m^2 s, target 0.042 / 0.0094 (the learned static map, the
+    # centre of "target", misses the simulator's statics by 14% median, up to 8x:
+    # benchmarks/model_vs_koopman.py)
     ("short_arm", "free", "tuned"): ClosedLoop(
-        "short_arm_4d", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target")),
+        "short_arm_4d", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="total")),
     ("short_arm", "free", "paper"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8)),
     # benchmarks/results/mpc_sweep_long_arm_free.csv (horizon 5; Ru 1e-5 .. 1e-7 x input cost:
     # total 1.001, target 1.008 at Ru 1e-5)

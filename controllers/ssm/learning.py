@@ -38,7 +38,10 @@ LEARN_PRESETS: dict[str, dict] = {
     # short arm's 0.02 s sampling and moves the long arm's tip by ~1e-4 of the bending,
     # so SVD directions 5-6 are aliased / nonlinear junk and 6D fits diverge (evidence:
     # benchmarks/arm_6d_diagnosis.py, pretrained/README.md)
-    "short_arm": dict(dim=4, n_w=2, n_r=2, n_copies=5, t_trunc=0.2, grid="tip"),
+    # a linear R, as every soft robot here: with n_r = 2 the interpolated quadratic parts make
+    # GuSTO reject 45-95 SCP steps per training episode and the aSSM MPC lose to its zeroth
+    # order; with n_r = 1 none (benchmarks/model_vs_koopman.py; test NMTE 0.54% against 0.32%)
+    "short_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, t_trunc=0.2, grid="tip"),
     # the long arm is slow (0.22 Hz): delays tau = 5 dt = 0.1 s so the delay vector spans
     # 0.4 s; a linear R (test NMTE 1.47% against 4.01% with n_r = 2, 30 s prediction 16-18%
     # against 24%)

@@ -1,0 +1,194 @@
+"""Which part of the aSSM is off? Each SSM variant against the Koopman model, per robot,
+on training tasks only (issue 19, item 1).
+
+    python benchmarks/model_vs_koopman.py                       # both arms, ~4 min on 1 core
+    python benchmarks/model_vs_koopman.py --robots short_arm --seeds 101 102 103
+
+For each robot, the models of its closed-loop row (``controllers/mpc/settings.py``): the
+aSSM, its first and zeroth orders, and the Koopman model (``baselines/koopman.py``), all
+seen through the MPC core's planning-model protocol, as the MPC uses them:
+
+- **k-step tip error** [workspace units], k = 0 .. the row's horizon N: from each start
+  step, the model is localised on the observed history (the local model frozen there and
+  r0, the MPC's own step), rolled out under the recorded inputs, and its tip compared
+  with the recorded tip. k = 0 is the tip the model gives at r0 (the chart and the lift of
+  the observed delay vector, before any prediction); "offset-corrected" shifts every
+  predicted tip by that k = 0 error (what ``tip_offset=True`` gives the MPC's cost);
+  "hold" is the error of predicting no motion. Along closed-loop episodes (the row's aSSM
+  MPC on ``*-Random-v0`` training seeds: the MPC's own use of the model) and open loop
+  (a fresh random-input response about the origin, |u_d| <= half the input box's half
+  range, knots as the probing's controlled runs).
+- **static map**: the tip the simulator holds (``Robot.static_tip``) at the model's
+  static input for a target (the aSSM's u_s(q), Koopman's G z), 8 targets per training
+  track, as a share of the target's distance from rest (median, max).
+- **steady-state gain** d tip / du: the local model's -H A^-1 B at those static inputs
+  against the simulator's finite difference (``Robot.static_jacobian``), relative
+  Frobenius error (median).
+- **QP and SCP** of the closed-loop episodes: the median condition number of the
+  condensed QP Hessian over the horizon (scaled inputs, along the recorded inputs), the
+  SCP steps GuSTO rejected, failed subproblems, the share of input components at a bound.
+
+Seeds 200-209 (the test set) and the evaluation tracks are refused. Ends with name=value
+lines per (robot, model) and ``verdict_<robot>=`` naming the worst part.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+
+import assm_gym  # noqa: E402,F401
+from assm_gym.robots import make_robot  # noqa: E402
+from baselines.koopman import load_koopman  # noqa: E402
+from controllers import load_pretrained, run_episode  # noqa: E402
+from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
+from controllers.mpc import closed_loop  # noqa: E402
+from controllers.mpc.model import backward_euler  # noqa: E402
+from controllers.ssm.probing import preset  # noqa: E402
+from controllers.ssm.validate import controlled_test_run  # noqa: E402
+
+ENV = {"short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0",
+       "double_pendulum": "assm_gym/DoublePendulum-Random-v0", "trunk": "assm_gym/Trunk-Random-v0"}
+TEST_SEEDS = range(200, 210)
+VARIANTS = ("adiabatic", "first", "zeroth")
+
+
+def models_of(robot: str) -> dict:
+    """The row's three SSM variants (as planning models) and the Koopman model."""
+    row = closed_loop(robot)
+    out = {v: SSMPlanningModel(load_pretrained(row.recipe, v, row.interpolation)) for v in VARIANTS}
+    out["koopman"] = load_koopman(robot)
+    return out
+
+
+def _history(obs, t: int, n: int) -> np.ndarray:
+    h = obs[max(0, t + 1 - n):t + 1]
+    return np.concatenate([np.repeat(h[:1], n - len(h), 0), h]) if len(h) < n else h
+
+
+def kstep_errors(pm, obs, U, dt: float, N: int, stride: int = 5) -> dict:
+    """Mean tip errors (N + 1,) of ``pm``'s k-step predictions along (obs, U): raw, offset-
+    corrected and hold; and the median condition number of the condensed QP Hessian."""
+    starts = np.arange(0, len(U) - N, stride)
+    raw, corr, hold, cond = [], [], [], []
+    w = U.shape[1]
+    for t in starts:
+        loc, r0 = pm.localise(_history(obs, t, pm.n_history), None)
+        rs = [np.asarray(r0, float)]
+        with np.errstate(all="ignore"):
+            for k in range(N):
+                rs.append(loc.step(rs[-1], U[t + k], dt))
+        rs = np.array(rs)
+        if not np.all(np.isfinite(rs)) or np.max(np.abs(rs)) > 1e12:
+            raw.append(np.full(N + 1, np.inf))
+            corr.append(np.full(N + 1, np.inf))
+            continue
+        lin = loc.linearise(rs, np.concatenate([U[t:t + 1], U[t:t + N]]))
+        z = np.einsum("nij,nj->ni", lin.H, rs) + lin.g
+        zt = obs[t:t + N + 1, :z.shape[1]]
+        raw.append(np.linalg.norm(z - zt, axis=1))
+        corr.append(np.linalg.norm(z - z[:1] + zt[:1] - zt, axis=1))
+        hold.append(np.linalg.norm(zt[:1] - zt, axis=1))
+        # condensed QP: tips over the horizon as a linear map of the inputs (backward Euler)
+        Ad, Bd, _ = backward_euler(lin.A[1:], lin.B[1:], lin.c[1:], dt)
+        G = np.zeros((N, z.shape[1], N, w))
+        for j in range(N):
+            x = Bd[j]
+            for k in range(j, N):
+                if k > j:
+                    x = Ad[k] @ x
+                G[k, :, j] = lin.H[k + 1] @ x
+        G = G.reshape(N * z.shape[1], N * w)
+        cond.append(np.linalg.cond(G.T @ G + 1e-12 * np.trace(G.T @ G) / G.shape[1] * np.eye(G.shape[1])))
+    return {"raw": np.mean(raw, 0), "corrected": np.mean(corr, 0), "hold": np.mean(hold, 0),
+            "cond": float(np.median(cond))}
+
+
+def static_checks(robot, pm, targets) -> dict:
+    """Static-map error shares and steady-state gain errors at the model's static inputs."""
+    rest = robot.static_tip(np.zeros(robot.n_u))
+    maps, gains = [], []
+    for z in targets:
+        u = np.clip(pm.static_inputs(z[None])[0], robot.u_low, robot.u_high)
+        maps.append(np.linalg.norm(robot.static_tip(u) - z) / max(np.linalg.norm(z - rest), 1e-12))
+        with robot.preserved():
+            robot.state = robot.equilibrium(u)
+            o = robot.observable()
+        loc, r0 = pm.localise(np.tile(o, (pm.n_history, 1)), None)
+        lin = loc.linearise(np.asarray(r0, float)[None], u[None])
+        Gm = -lin.H[0] @ np.linalg.solve(lin.A[0], lin.B[0])
+        Gs = robot.static_jacobian(u)
+        gains.append(np.linalg.norm(Gm - Gs) / np.linalg.norm(Gs))
+    return {"map_med": float(np.median(maps)), "map_max": float(np.max(maps)),
+            "gain_med": float(np.median(gains))}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["short_arm", "long_arm"], choices=sorted(ENV))
+    ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
+    ap.add_argument("--open-loop-s", type=float, default=10.0, help="open-loop run length [s]")
+    args = ap.parse_args(argv)
+    if set(args.seeds) & set(TEST_SEEDS):
+        ap.error("seeds 200-209 are the test set: nothing is diagnosed or chosen on them")
+    for rb in args.robots:
+        row, models, robot = closed_loop(rb), models_of(rb), make_robot(rb)
+        N, dt = int(row.settings.cost.horizon), robot.dt
+        cl = {m: [] for m in models}
+        sol = {"scp_rejected": [], "solver_failures": [], "at_bound": [], "ise": []}
+        targets = []
+        for seed in args.seeds:
+            mpc = ASSMMPC(models["adiabatic"].ssm, row.settings)
+            r = run_episode(mpc, ENV[rb], seed=seed)
+            for k in ("scp_rejected", "solver_failures", "ise"):
+                sol[k].append(r.metrics[k])
+            sol["at_bound"].append(float(np.mean(np.isclose(r.inputs, robot.u_low)
+                                                  | np.isclose(r.inputs, robot.u_high))))
+            for m, pm in models.items():
+                cl[m].append(kstep_errors(pm, r.observed, r.inputs, dt, N))
+            targets += list(np.asarray(r.task(np.linspace(0.1, r.task.duration, 8)), float))
+        p = preset(rb)
+        delta = 0.5 * np.asarray(robot.u_high - robot.u_low) / 2
+        ol_run = controlled_test_run(robot, args.open_loop_s, delta, p["knot_dt"], seed=7)
+        print(f"== {rb}: horizon N = {N}, seeds {args.seeds}; aSSM MPC ISE "
+              f"{' '.join(f'{x:.4g}' for x in sol['ise'])}, SCP rejected {sol['scp_rejected']}, "
+              f"failed {sol['solver_failures']}, inputs at a bound "
+              f"{' '.join(f'{x:.2f}' for x in sol['at_bound'])}")
+        print("model | closed loop k=0, 1, N raw | offset-corrected k=1, N | hold k=1, N | "
+              "open loop k=0, 1, N raw | corrected k=N | QP cond | static map med, max | gain err")
+        res = {}
+        for m, pm in models.items():
+            c = {k: np.mean([e[k] for e in cl[m]], 0) for k in ("raw", "corrected", "hold")}
+            ol = kstep_errors(pm, ol_run.obs, ol_run.u, dt, N)
+            st = static_checks(robot, pm, targets)
+            cond = float(np.median([e["cond"] for e in cl[m]]))
+            res[m] = dict(k0=c["raw"][0], k1=c["raw"][1], kN=c["raw"][N], k1c=c["corrected"][1],
+                          kNc=c["corrected"][N], hold1=c["hold"][1], holdN=c["hold"][N],
+                          ol_k0=ol["raw"][0], ol_kN=ol["raw"][N], ol_kNc=ol["corrected"][N],
+                          cond=cond, **st)
+            x = res[m]
+            print(f"{m} | {x['k0']:.2e} {x['k1']:.2e} {x['kN']:.2e} | {x['k1c']:.2e} "
+                  f"{x['kNc']:.2e} | {x['hold1']:.2e} {x['holdN']:.2e} | {x['ol_k0']:.2e} "
+                  f"{ol['raw'][1]:.2e} {x['ol_kN']:.2e} | {x['ol_kNc']:.2e} | {cond:.3g} | "
+                  f"{x['map_med']:.3f} {x['map_max']:.3f} | {x['gain_med']:.3f}")
+        a, kp = res["adiabatic"], res["koopman"]
+        # the part of the aSSM furthest behind the Koopman model, each as a ratio
+        parts = {"chart_lift_offset": a["k0"] / max(a["hold1"], 1e-300),
+                 "prediction": a["kNc"] / max(kp["kNc"], 1e-300),
+                 "static_map": a["map_med"] / max(kp["map_med"], 1e-300),
+                 "scp": float(np.sum(sol["scp_rejected"])) / (len(args.seeds) * 10.0)}
+        for m, x in res.items():
+            for k, v in x.items():
+                print(f"{k}_{rb}_{m}={v:.4g}")
+        print(f"scp_rejected_{rb}={int(np.sum(sol['scp_rejected']))}")
+        for k, v in parts.items():
+            print(f"ratio_{k}_{rb}={v:.3g}")
+        print(f"verdict_{rb}={max(parts, key=parts.get)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""The leaderboard's MPC entries on a robot's own random-target task (``*-Random-v0``),
+training seeds: is the aSSM MPC at least as good as Koopman MPC and its own approximations?
+
+    python benchmarks/random_targets.py --robots short_arm long_arm --seeds 101 102 103
+
+Each entry is built as the leaderboard builds it (``leaderboard.entries.make_controller``:
+the closed-loop table's rows, Koopman MPC with the aSSM's tuned row and its own static
+map). Per (robot, entry): the ISE [workspace units^2 s] per seed, the median and its
+ratio to the aSSM's, the SCP steps rejected. Seeds 200-209 are the test set and are
+refused. Ends with ``median_ise_<robot>_<entry>=`` and ``assm_best_<robot>=`` (1 if the
+aSSM's median is at most every other entry's).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
+
+import assm_gym  # noqa: E402,F401
+from controllers import run_episode  # noqa: E402
+from leaderboard.entries import make_controller  # noqa: E402
+
+ENV = {"short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0",
+       "double_pendulum": "assm_gym/DoublePendulum-Random-v0", "trunk": "assm_gym/Trunk-Random-v0"}
+ENTRIES = ("assm-mpc", "assm-mpc-first", "assm-mpc-zeroth", "koopman-mpc")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", nargs="+", default=["short_arm", "long_arm"], choices=sorted(ENV))
+    ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102, 103])
+    ap.add_argument("--entries", nargs="+", default=list(ENTRIES))
+    args = ap.parse_args(argv)
+    if set(args.seeds) & set(range(200, 210)):
+        ap.error("seeds 200-209 are the test set")
+    for rb in args.robots:
+        med = {}
+        for name in args.entries:
+            ise, rej = [], []
+            for seed in args.seeds:
+                r = run_episode(make_controller(name, ENV[rb]), ENV[rb], seed=seed)
+                ise.append(np.inf if r.diverged else r.metrics["ise"])
+                rej.append(r.metrics.get("scp_rejected", 0))
+            med[name] = float(np.median(ise))
+            print(f"{rb} | {name} | ISE {' '.join(f'{x:.4g}' for x in ise)} | median "
+                  f"{med[name]:.4g} | SCP rejected {rej}", flush=True)
+        ref = med.get("assm-mpc")
+        for name, m in med.items():
+            print(f"median_ise_{rb}_{name}={m:.4g}")
+            if ref:
+                print(f"ratio_{rb}_{name}={m / ref:.3g}")
+        if ref is not None:
+            print(f"assm_best_{rb}={int(all(ref <= m for m in med.values()))}")
+
+
+if __name__ == "__main__":
+    main()
