@@ -29,7 +29,15 @@ seen through the MPC core's planning-model protocol, as the MPC uses them:
   SCP steps GuSTO rejected, failed subproblems, the share of input components at a bound.
 
 Seeds 200-209 (the test set) and the evaluation tracks are refused. Ends with name=value
-lines per (robot, model) and ``verdict_<robot>=`` naming the worst part.
+lines per (robot, model), one ``part_<part>_<robot>=`` per part of the aSSM, its measure
+over its threshold (above 1: off), and ``verdict_<robot>=`` listing the parts that are
+off, worst first. The thresholds: chart_lift, the closed loop's k = 0 error over the
+tip's one-step motion (the model's tip at r0 further off than the tip moves in a step);
+one_step_velocity, the offset-corrected k = 1 error over twice Koopman's;
+horizon_prediction, the offset-corrected k = N error over 1.5 times Koopman's;
+open_loop_prediction, the open loop's k = N error over twice Koopman's; static_map, the
+median static-map error over twice Koopman's; scp_rejections, rejected SCP steps per
+episode; qp_conditioning, the condition number over 1e6.
 """
 from __future__ import annotations
 
@@ -70,9 +78,12 @@ def _history(obs, t: int, n: int) -> np.ndarray:
     return np.concatenate([np.repeat(h[:1], n - len(h), 0), h]) if len(h) < n else h
 
 
-def kstep_errors(pm, obs, U, dt: float, N: int, stride: int = 5) -> dict:
+def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dict:
     """Mean tip errors (N + 1,) of ``pm``'s k-step predictions along (obs, U): raw, offset-
-    corrected and hold; and the median condition number of the condensed QP Hessian."""
+    corrected and hold; and, with ``qp = (Qz, Ru, S)`` (scalar weights, the input scale
+    S (n_u,) of the QP's variables u = u_c + S v), the median condition number of the
+    condensed QP Hessian Qz G^T G + Ru S^2 over the horizon (G: the inputs' effect on
+    the tips, backward Euler along the roll-out)."""
     starts = np.arange(0, len(U) - N, stride)
     raw, corr, hold, cond = [], [], [], []
     w = U.shape[1]
@@ -102,10 +113,12 @@ def kstep_errors(pm, obs, U, dt: float, N: int, stride: int = 5) -> dict:
                 if k > j:
                     x = Ad[k] @ x
                 G[k, :, j] = lin.H[k + 1] @ x
-        G = G.reshape(N * z.shape[1], N * w)
-        cond.append(np.linalg.cond(G.T @ G + 1e-12 * np.trace(G.T @ G) / G.shape[1] * np.eye(G.shape[1])))
+        if qp is not None:
+            Qz, Ru, S = qp
+            G = G.reshape(N * z.shape[1], N * w) * np.tile(S, N)
+            cond.append(np.linalg.cond(Qz * G.T @ G + Ru * np.diag(np.tile(S ** 2, N))))
     return {"raw": np.mean(raw, 0), "corrected": np.mean(corr, 0), "hold": np.mean(hold, 0),
-            "cond": float(np.median(cond))}
+            "cond": float(np.median(cond)) if cond else float("nan")}
 
 
 def static_checks(robot, pm, targets) -> dict:
@@ -137,7 +150,8 @@ def main(argv=None) -> None:
         ap.error("seeds 200-209 are the test set: nothing is diagnosed or chosen on them")
     for rb in args.robots:
         row, models, robot = closed_loop(rb), models_of(rb), make_robot(rb)
-        N, dt = int(row.settings.cost.horizon), robot.dt
+        N, dt, c = int(row.settings.cost.horizon), robot.dt, row.settings.cost
+        qp = (float(c.Qz), float(c.Ru), 0.5 * np.asarray(robot.u_high - robot.u_low, float))
         cl = {m: [] for m in models}
         sol = {"scp_rejected": [], "solver_failures": [], "at_bound": [], "ise": []}
         targets = []
@@ -149,7 +163,7 @@ def main(argv=None) -> None:
             sol["at_bound"].append(float(np.mean(np.isclose(r.inputs, robot.u_low)
                                                   | np.isclose(r.inputs, robot.u_high))))
             for m, pm in models.items():
-                cl[m].append(kstep_errors(pm, r.observed, r.inputs, dt, N))
+                cl[m].append(kstep_errors(pm, r.observed, r.inputs, dt, N, qp))
             targets += list(np.asarray(r.task(np.linspace(0.1, r.task.duration, 8)), float))
         p = preset(rb)
         delta = 0.5 * np.asarray(robot.u_high - robot.u_low) / 2
@@ -176,18 +190,23 @@ def main(argv=None) -> None:
                   f"{ol['raw'][1]:.2e} {x['ol_kN']:.2e} | {x['ol_kNc']:.2e} | {cond:.3g} | "
                   f"{x['map_med']:.3f} {x['map_max']:.3f} | {x['gain_med']:.3f}")
         a, kp = res["adiabatic"], res["koopman"]
-        # the part of the aSSM furthest behind the Koopman model, each as a ratio
-        parts = {"chart_lift_offset": a["k0"] / max(a["hold1"], 1e-300),
-                 "prediction": a["kNc"] / max(kp["kNc"], 1e-300),
-                 "static_map": a["map_med"] / max(kp["map_med"], 1e-300),
-                 "scp": float(np.sum(sol["scp_rejected"])) / (len(args.seeds) * 10.0)}
+        # each part's measure against its threshold (> 1: that part is off), see THRESHOLDS
+        n_ep = len(args.seeds)
+        parts = {"chart_lift": a["k0"] / a["hold1"],
+                 "one_step_velocity": a["k1c"] / (2 * kp["k1c"]),
+                 "horizon_prediction": a["kNc"] / (1.5 * kp["kNc"]),
+                 "open_loop_prediction": a["ol_kNc"] / (2 * kp["ol_kNc"]),
+                 "static_map": a["map_med"] / (2 * kp["map_med"]),
+                 "scp_rejections": float(np.sum(sol["scp_rejected"])) / n_ep,
+                 "qp_conditioning": a["cond"] / 1e6}
         for m, x in res.items():
             for k, v in x.items():
                 print(f"{k}_{rb}_{m}={v:.4g}")
         print(f"scp_rejected_{rb}={int(np.sum(sol['scp_rejected']))}")
         for k, v in parts.items():
-            print(f"ratio_{k}_{rb}={v:.3g}")
-        print(f"verdict_{rb}={max(parts, key=parts.get)}")
+            print(f"part_{k}_{rb}={v:.3g}")
+        off = sorted((k for k, v in parts.items() if not v <= 1), key=lambda k: -parts[k])
+        print(f"verdict_{rb}={','.join(off) or 'none'}")
 
 
 if __name__ == "__main__":

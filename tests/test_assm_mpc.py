@@ -1,11 +1,15 @@
-"""The aSSM MPC in closed loop on the double pendulum (fast: about 30 s on one core)."""
+"""The aSSM MPC in closed loop on the double pendulum (fast: about 30 s on one core), and
+its robustness to rounding on the first petal of the short arm's Trifolium."""
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import assm_gym  # noqa: F401
-from assm_gym.tasks import PerlinBox, Sphere
+from assm_gym.tasks import PerlinBox, Sphere, set_fields
+from assm_gym.tasks.tracks import Trifolium
 from controllers import ZeroInput, load_pretrained, run_episode
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel
 from controllers.mpc import MPC, closed_loop
@@ -122,3 +126,23 @@ def test_hard_obstacles_keep_the_tip_out(models):
     assert run["free"]["max_violation"] > 0.01            # the unconstrained tip goes through
     assert run["hard"]["max_violation"] < 0.1 * run["free"]["max_violation"]
     assert run["hard"]["solver_failures"] == 0
+
+
+@dataclass(frozen=True)
+class _ShortTrifolium(Trifolium):
+    """The first 3 s of the short arm's Trifolium (its first petal)."""
+
+    def __post_init__(self):
+        set_fields(self, duration=3.0)
+
+
+@pytest.mark.parametrize("entry", ["assm-mpc", "assm-mpc-zeroth", "koopman-mpc"])
+def test_rounding_moves_no_ise_by_two_percent(entry):
+    """Issue 19, item 4: every observation scaled by (1 - 1e-12) moves the ISE by < 2% (the
+    seven tracks: ``python benchmarks/mpc_rounding.py --tracks all``)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from mpc_rounding import ise_change
+    a, b = ise_change(entry, "assm_gym/ShortArm-Trifolium-v0",
+                      options={"task": _ShortTrifolium()})
+    assert np.isfinite(a) and a > 0
+    assert abs(b - a) <= 0.02 * a

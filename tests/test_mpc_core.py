@@ -43,16 +43,17 @@ class _Figure8AllAxes(Figure8):
 
 
 # the trunk settings the monolithic MPC's PRESETS gave (before the sweep chose new ones)
-OLD_TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5, input_cost="total")
+OLD_TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5, input_cost="total", tip_offset=False)
 
 
 def test_core_reproduces_the_pre_refactor_mpc():
     """Inputs recorded from the monolithic aSSM MPC (commit 713bd47) on the same episodes."""
     ref = np.load(REFERENCE)
     cases = {
-        "pend": (pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, None),
-        "pend_cvxpy": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", backend="cvxpy"),
-                       PENDULUM, None),
+        "pend": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", tip_offset=False),
+                 PENDULUM, None),
+        "pend_cvxpy": (pretrained_mpc("double_pendulum", "adiabatic", "qpr", backend="cvxpy",
+                                      tip_offset=False), PENDULUM, None),
         "fig8": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **OLD_TRUNK),
                  "assm_gym/Trunk-Figure8-v0", _Figure8AllAxes()),
         "pacobs": (pretrained_mpc("trunk_5d", "adiabatic", "midw", **{**OLD_TRUNK, "horizon": 5},
@@ -192,3 +193,47 @@ def test_osqp_public_api_path_gives_the_same_inputs(monkeypatch):
     monkeypatch.setattr(qp, "_extension", lambda solver: None)
     public = _inputs(pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, 60)
     np.testing.assert_allclose(public, fast, rtol=0, atol=1e-9)
+
+
+class _BiasedLocal:
+    """A local model whose tip output is shifted by a constant b (a chart and lift that
+    miss the observed tip, as a reduced model does off its manifold)."""
+
+    def __init__(self, loc, b):
+        self.loc, self.b, self.u_s = loc, b, loc.u_s
+
+    def rhs(self, r, u):
+        return self.loc.rhs(r, u)
+
+    def step(self, r, u, h):
+        return self.loc.step(r, u, h)
+
+    def linearise(self, r_ref, u_ref):
+        lin = self.loc.linearise(r_ref, u_ref)
+        lin.g = lin.g + self.b
+        return lin
+
+
+class _BiasedModel(SSMPlanningModel):
+    def __init__(self, model, b):
+        super().__init__(model)
+        self.b = np.asarray(b, float)
+
+    def localise(self, history, spec):
+        loc, r0 = super().localise(history, spec)
+        return _BiasedLocal(loc, self.b), r0
+
+
+def test_tip_offset_removes_a_constant_tip_error_of_the_model(pendulum):
+    """With ``tip_offset`` the cost sees z_model + (z_observed - z_model(r0)): a model whose
+    tip is off by a constant tracks as the unbiased one; without it, it tracks the bias."""
+    task = {"task": PerlinBox(period=5.0)}
+    kw = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
+    ise = {}
+    for name, model, offset in (("plain", SSMPlanningModel(pendulum), True),
+                                ("biased", _BiasedModel(pendulum, [0.05, -0.05]), True),
+                                ("biased_no_offset", _BiasedModel(pendulum, [0.05, -0.05]), False)):
+        r = run_episode(MPC(model, tip_offset=offset, **kw), PENDULUM, seed=0, options=task)
+        ise[name] = r.metrics["ise"]
+    assert ise["biased"] == pytest.approx(ise["plain"], rel=0.05)
+    assert ise["biased_no_offset"] > 5 * ise["plain"]

@@ -3,7 +3,8 @@
 At every control step the :class:`~controllers.mpc.model.PlanningModel` gives the local
 model at the observation and r0; then
 
-    min  sum_{k=1..N} ||z_k + d - Gamma(t + k dt)||^2_Qz + ||u_k - u_ref,k||^2_Ru (+ ||u_k - u_{k-1}||^2_Rdu)
+    min  sum_{k=1..N} ||z_k + d - Gamma(t + k dt)||^2_Qz + ||u_k - u_ref,k||^2_Ru
+         (+ ||u_k - u_{k-1}||^2_Rdu)
     s.t. r_0 = r0,  r_k = A_d,k r_{k-1} + B_d,k u_k + c_d,k   (backward Euler of the local
          model linearised along the previous iterate), z_k = H_k r_k + g_k,
          u_low <= u_k <= u_high,  ||r_k - rbar_k||_inf <= Delta + s,  s >= 0,
