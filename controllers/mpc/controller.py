@@ -60,7 +60,10 @@ class CostSettings:
             d = z_observed - z_model(r0) of the current step (offset-free MPC): a reduced
             model's chart and lift do not return the observed tip off its manifold (the
             long arm's aSSM by 0.12 m along its closed loop, ``benchmarks/
-            model_vs_koopman.py``); 0 for a model whose state holds the tip (Koopman).
+            model_vs_koopman.py``); d = 0 for a model whose state holds the tip (Koopman).
+            Off by default: on with the arms' rows; on the pendulum it tightens the
+            tracking into its test obstacles (hard constraints violated by 18 mrad against
+            under 2.7 without it), and the trunk's rows were not rerun with it.
     """
 
     horizon: int = 2
@@ -68,7 +71,7 @@ class CostSettings:
     Ru: float | tuple = 1e-3
     Rdu: float | tuple = 0.0
     input_cost: str = "total"
-    tip_offset: bool = True
+    tip_offset: bool = False
 
 
 @dataclass(frozen=True)

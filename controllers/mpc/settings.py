@@ -73,14 +73,19 @@ TABLE: dict[tuple[str, str, str], ClosedLoop] = {
     # Ru {1e-4 .. 1e-7}, with the earlier quadratic-R model and no tip offset). The input
     # cost on the linear-R model with the tip offset (issue 19), training seeds 101, 102:
     # total 0.0028 / 0.0016 m^2 s, target 0.042 / 0.0094 (the learned static map, the
-    # centre of "target", misses the simulator's statics by 14% median, up to 8x:
+    # centre of "target", misses the simulator's statics by 74% median, up to 10x:
     # benchmarks/model_vs_koopman.py)
     ("short_arm", "free", "tuned"): ClosedLoop(
-        "short_arm_4d", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="total")),
+        "short_arm_4d", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="total",
+                                  tip_offset=True)),
     ("short_arm", "free", "paper"): ClosedLoop("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8)),
     # benchmarks/results/mpc_sweep_long_arm_free.csv (horizon 5; Ru 1e-5 .. 1e-7 x input cost:
     # total 1.001, target 1.008 at Ru 1e-5)
-    ("long_arm", "free", "tuned"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-5)),
+    # the tip offset (issue 19): the aSSM's tip at r0 missed the observed one by 0.12 m along
+    # its closed loop (benchmarks/model_vs_koopman.py); training seeds 101-103: median ISE
+    # 3.3 -> 0.48 m^2 s (benchmarks/random_targets.py)
+    ("long_arm", "free", "tuned"): ClosedLoop(
+        "long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-5, tip_offset=True)),
     ("long_arm", "free", "paper"): ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5)),
 }
 
