@@ -251,3 +251,48 @@ def test_osqp_public_api_path_gives_the_same_inputs(monkeypatch):
     monkeypatch.setattr(qp, "_extension", lambda solver: None)
     public = _inputs(pretrained_mpc("double_pendulum", "adiabatic", "qpr"), PENDULUM, 60)
     np.testing.assert_allclose(public, fast, rtol=0, atol=1e-9)
+
+
+class _BiasedLocal:
+    """A local model whose tip output is shifted by a constant b (a chart and lift that
+    miss the observed tip, as a reduced model does off its manifold)."""
+
+    def __init__(self, loc, b):
+        self.loc, self.b, self.u_s = loc, b, loc.u_s
+
+    def rhs(self, r, u):
+        return self.loc.rhs(r, u)
+
+    def step(self, r, u, h):
+        return self.loc.step(r, u, h)
+
+    def linearise(self, r_ref, u_ref):
+        lin = self.loc.linearise(r_ref, u_ref)
+        lin.g = lin.g + self.b
+        return lin
+
+
+class _BiasedModel(SSMPlanningModel):
+    def __init__(self, model, b):
+        super().__init__(model)
+        self.b = np.asarray(b, float)
+
+    def localise(self, history, spec):
+        loc, r0 = super().localise(history, spec)
+        return _BiasedLocal(loc, self.b), r0
+
+
+def test_tip_offset_removes_a_constant_tip_error_of_the_model(pendulum):
+    """With ``tip_offset`` the cost sees z_model + (z_observed - z_model(r0)): a model whose
+    tip is off by a constant tracks as the unbiased one; without it, it tracks the bias."""
+    task = {"task": PerlinBox(period=10.0)}
+    kw = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
+    ise = {}
+    for name, model, offset in (("plain", SSMPlanningModel(pendulum), True),
+                                ("biased", _BiasedModel(pendulum, [0.15, -0.15]), True),
+                                ("biased_no_offset", _BiasedModel(pendulum, [0.15, -0.15]), False)):
+        r = run_episode(MPC(model, tip_offset=offset, **kw), PENDULUM, seed=0, options=task)
+        ise[name] = r.metrics["ise"]
+    # measured 0.0427, 0.0427 and 0.0635 rad^2 s
+    assert ise["biased"] == pytest.approx(ise["plain"], rel=1e-6)
+    assert ise["biased_no_offset"] > 1.3 * ise["plain"]

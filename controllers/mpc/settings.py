@@ -114,12 +114,15 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # seeds that can be left out without changing the choice): aSSM 0.00134 (0.33, 5/5;
     # "target", centred on the learned static map, 5.2x), first 0.0114 (0.92, 3/5;
     # horizon 5 1.14x), zeroth 0.0474 (1.27, 5/5), Koopman 0.00372 (0.45, 5/5)
+    # issue 19: every arm row with the tip offset (the model's tips shifted by the observed
+    # tip's offset from its tip at r0; d = 0 for Koopman): the arms' rows were swept
+    # without it and the short arm's on its earlier quadratic-R model; rerun their sweeps
     ("short_arm", "free", "tuned"): _row(
         "short_arm_4d", "qpr",
-        adiabatic=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total"),
-        first=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target"),
-        zeroth=_s(horizon=5, Qz=10.0, Ru=1e-4, input_cost="target"),
-        koopman=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total")),
+        adiabatic=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total", tip_offset=True),
+        first=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target", tip_offset=True),
+        zeroth=_s(horizon=5, Qz=10.0, Ru=1e-4, input_cost="target", tip_offset=True),
+        koopman=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total", tip_offset=True)),
     ("short_arm", "free", "paper"): _paper("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8),
                                            koopman_Ru=1.5),
     # benchmarks/results/mpc_sweep_long_arm_free_summary.csv: horizon 5 (the paper's 0.1 s)
@@ -129,10 +132,10 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # 1.22x of each other), Koopman 0.0194 (1.5, 5/5)
     ("long_arm", "free", "tuned"): _row(
         "long_arm_4d", "qpr",
-        adiabatic=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target"),
-        first=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target"),
-        zeroth=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target"),
-        koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target")),
+        adiabatic=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target", tip_offset=True),
+        first=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target", tip_offset=True),
+        zeroth=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target", tip_offset=True),
+        koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target", tip_offset=True)),
     ("long_arm", "free", "paper"): _paper("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5),
                                           koopman_Ru=0.01),
 }
