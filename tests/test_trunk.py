@@ -463,3 +463,14 @@ def test_equilibrium_after_relaxation_is_the_same(trunk):
     np.testing.assert_allclose(a[:n], b[:n], atol=1e-6)
     assert np.all(b[n:2 * n] == 0)
     np.testing.assert_array_equal(trunk.state, before)
+
+
+def test_static_solve_converges_where_the_tangent_is_indefinite(trunk):
+    """An input of benchmarks/trunk_input_box.py's uniform draws at which the consistent
+    tangent is indefinite on the way (near buckling): Newton with K_w alone stalled at
+    |r| = 0.2-6 mN; the blended fallback converges, to det F > 0."""
+    u = np.array([146.0, 770, 641, 385, 651, 482, 524, 731])
+    trunk.state = trunk.equilibrium(u, relax_steps=60)
+    assert trunk.min_volume_ratio() > 0.3
+    assert np.max(np.abs(trunk.force(trunk.state, u))) < 1e-4        # [mN]
+    trunk.reset()

@@ -267,8 +267,18 @@ class Trunk(Robot):
                 descent = r @ dx > 0
             except RuntimeError:
                 descent = False
-            if not descent:       # indefinite tangent: fall back to K_w (SPD)
-                dx = splu(self._stiffness(x, q, False, u).tocsc()).solve(r)
+            if not descent:
+                # indefinite tangent (near buckling under large tensions): blend it toward
+                # K_w (SPD) only as far as a descent direction needs; K_w alone takes
+                # creeping steps along a soft mode
+                Kw = self._stiffness(x, q, False, u)
+                for s in (0.1, 0.3, 1.0):
+                    try:
+                        dx = splu(((1 - s) * K + s * Kw).tocsc()).solve(r)
+                    except RuntimeError:
+                        continue
+                    if r @ dx > 0:
+                        break
             p0 = self._potential(x, u, q)
             alpha, slope = 1.0, r @ dx
             qt = q.copy()
