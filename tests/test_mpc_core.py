@@ -67,7 +67,11 @@ def test_core_reproduces_the_pre_refactor_mpc():
     }
     for key, (mpc, env_id, task) in cases.items():
         u = _inputs(mpc, env_id, len(ref[key]), task)
-        np.testing.assert_allclose(u, ref[key], rtol=0, atol=1e-9, err_msg=key)
+        # the trunk's shipped models were relearned on the trunk with its volume barrier
+        # (the barrier never acts at the probing's tensions: the same data to rounding), so
+        # its inputs agree to 1e-7 mN of 800 (measured 8.7e-9); the pendulum's are the same
+        atol = 1e-7 if key in ("fig8", "pacobs") else 1e-9
+        np.testing.assert_allclose(u, ref[key], rtol=0, atol=atol, err_msg=key)
 
 
 def test_settings_group_and_flat_names():
