@@ -60,10 +60,10 @@ def _paper(recipe: str, interpolation: str, s: MPCSettings, koopman_Ru=None,
     return _row(recipe, interpolation, adiabatic=s, first=s, zeroth=s, koopman=koop, **extra)
 
 
-# the trunk's rows before the sweep per model: the one row the earlier protocol chose for
-# all three aSSM variants (the geometric mean of their scores), Koopman with the target cost
-# and TPWL with the total cost at its horizon and Ru; rerun the trunk's sweeps
-# (benchmarks/mpc_sweep.py's docstring) to give each model its own
+# the trunk's free rows come from the sweep per model on the barrier trunk; its planar and
+# obstacles rows are still those of the earlier protocol (the one row chosen for the three
+# aSSM variants by the geometric mean of their scores, Koopman with the target cost and TPWL
+# with the total cost), not yet swept per model (benchmarks/mpc_sweep.py's docstring)
 _TRUNK_FREE = _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")
 _TRUNK_PLANAR = _TRUNK_FREE.replace(input_cost="total")
 _TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=0.5)
@@ -84,14 +84,16 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # the pendulum has no paper setting: the one row the earlier protocol chose for all models
     ("double_pendulum", "free", "paper"): _paper(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
-    # benchmarks/results/mpc_sweep_trunk_free.csv (the earlier protocol: the best setting of
-    # horizon {2, 5} x Ru {1e-3 .. 1e-6} x input cost {total, target} for the three aSSM
-    # variants together, score 1.00; the paper's total cost 1.57 at the same horizon and
-    # Ru): Ru penalises the deviation from the model's own static input at each target
-    # (docs/mpc.md, "The static-height bias")
+    # benchmarks/results/mpc_sweep_trunk_free_summary.csv (the trunk with its volume
+    # barrier): horizon {2, 5} x Ru {1e-3 .. 1e-6} x input cost {total, target}, seeds
+    # 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be left out without
+    # changing the choice): aSSM 0.773 (1.32, 4/5; total at h2, Ru 1e-6: 1.13x), first 1.06
+    # (0.66, 5/5), zeroth 1.36 (0.39, 5/5), Koopman 4.31 (0.42, 5/5), TPWL 140 (0.42, 5/5).
+    # Every aSSM model and Koopman choose the same setting: Ru penalises the deviation from
+    # the model's own static input at each target (docs/mpc.md, "The static-height bias")
     ("trunk", "free", "tuned"): _row(
         "trunk_5d", "midw", adiabatic=_TRUNK_FREE, first=_TRUNK_FREE, zeroth=_TRUNK_FREE,
-        koopman=_TRUNK_FREE, tpwl=_TRUNK_FREE.replace(input_cost="total")),
+        koopman=_TRUNK_FREE, tpwl=_s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total")),
     # benchmarks/results/mpc_sweep_trunk_planar.csv: the free row's horizon and Ru, the input
     # cost chosen on planar training tracks (x-y scored, z = 0 below the bowl): total 1.00,
     # target 1.17
