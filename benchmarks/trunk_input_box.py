@@ -1,6 +1,6 @@
 """Does the FE trunk hold its whole input box? Statics, dynamics and the static workspace.
 
-    python benchmarks/trunk_input_box.py --n-jobs 2     # ~25 min of CPU (shipped trunk)
+    python benchmarks/trunk_input_box.py --n-jobs 2     # 10-20 min on 2 cores (shipped trunk)
     python benchmarks/trunk_input_box.py --no-barrier   # the trunk without the volume barrier
     python benchmarks/trunk_input_box.py --quick        # a few of each, for a smoke run
 
