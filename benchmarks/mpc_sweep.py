@@ -198,16 +198,6 @@ def sweep_tasks(robot: str, family: str, seeds) -> list:
     return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
 
 
-def sweep_tasks(robot: str, family: str, seeds) -> list:
-    if family == "planar":
-        return [PlanarBowl(s, **TASK_KW["trunk"]) for s in seeds]
-    if family == "above":
-        return [AboveBowl(s, **TASK_KW["trunk"]) for s in seeds]
-    if family == "obstacles":   # at the speed of the constrained family (Pacman's 21.8 mm/s)
-        return [BowlWithObstacles(s, speed=21.8, **TASK_KW["trunk"]) for s in seeds]
-    return [make_task(TASK[robot], s, randomized=False, **TASK_KW[robot]) for s in seeds]
-
-
 def model_costs(robot: str, model: str, costs) -> list[str]:
     """The distinct input costs ``model`` runs for the grid's ``costs`` (SAME_COST; and the
     zeroth order's "total" is its "target" where its static input, the origin's, is 0)."""
