@@ -189,10 +189,41 @@ def test_where_the_envs_run_does_not_change_training(tmp_path):
 
 
 def test_plateau_rule_on_a_curve():
-    """The card's plateau verdict: the last 20% of steps against the best before them."""
-    from baselines.rl.cli import plateau
+    """The card's plateau verdict: the last 20% of steps against the best before them,
+    with at least two evaluations in that last share."""
+    from baselines.rl.train import plateau
     curve = lambda ises: [{"steps": 10_000 * i, "ise": v} for i, v in enumerate(ises)]
-    flat = plateau(curve([10, 5, 3, 2.0, 1.95, 1.9]))     # 1.95 by 40k -> 1.9 at 50k
-    assert flat["reached"] and flat["improvement"] == pytest.approx(1 - 1.9 / 1.95, abs=1e-4)
+    flat = curve([10, 5, 3, 2.0, 1.9, 1.95, 1.9, 1.9, 1.88, 1.87, 1.86])  # 1.88 by 80k -> 1.86
+    verdict = plateau(flat)
+    assert verdict["reached"] and verdict["improvement"] == pytest.approx(1 - 1.86 / 1.88, abs=1e-4)
+    assert verdict["evaluations_in_last_share"] == 2
+    one_point = plateau(curve([10, 5, 3, 2.0, 1.95, 1.9]))   # only 50k lies in (40k, 50k]
+    assert not one_point["reached"] and plateau(curve([10, 5, 3, 2.0, 1.95, 1.9]),
+                                                min_evals=1)["reached"]
     falling = plateau(curve([10, 5, 3, 2.0, 1.5, 1.0]))   # 1.5 by 40k -> 1.0: a third
     assert not falling["reached"] and falling["improvement"] == pytest.approx(1 / 3, abs=1e-3)
+
+
+def test_until_plateau_stops_training_at_the_verdict(tmp_path, monkeypatch):
+    """``until_plateau``: training ends after the evaluation whose verdict is a plateau,
+    saves its final agent, and says why it stopped; without it the run goes to --steps."""
+    import baselines.rl.train as train
+    calls = []
+
+    def flat_after_two(history, **kw):
+        calls.append(len(history))
+        return {"reached": len(history) >= 3}      # the start, 100 and 200 steps
+
+    monkeypatch.setattr(train, "plateau", flat_after_two)
+    hyper = {"learning_starts": 50, "batch_size": 16, "buffer_size": 1000,
+             "policy_kwargs": {"net_arch": [16, 16]}}
+    trainer = Trainer("pendulum", tmp_path / "run", seed=5, hyper=hyper, subprocess=False,
+                      eval_seeds=SEEDS, env_kwargs=SHORT)
+    model = trainer.run(1_000, eval_every=100, checkpoint_every=10 ** 6, progress=False,
+                        until_plateau=True)
+    assert trainer.stopped_by == "plateau" and model.num_timesteps == 200
+    assert json.loads((tmp_path / "run" / "final.json").read_text())["steps"] == 200
+    trainer = Trainer("pendulum", tmp_path / "run2", seed=5, hyper=hyper, subprocess=False,
+                      eval_seeds=SEEDS, env_kwargs=SHORT)
+    model = trainer.run(300, eval_every=100, checkpoint_every=10 ** 6, progress=False)
+    assert trainer.stopped_by == "steps" and model.num_timesteps == 300

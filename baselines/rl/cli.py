@@ -16,7 +16,7 @@ import numpy as np
 from .agents import AGENTS_DIR, agent_path, atomic_write
 from .envs import ROBOTS, robot_name
 from .train import (EVAL_SEEDS, N_ENVS, PRESETS, RUNTIME_DEFAULTS, SAC_DEFAULTS, RunRefused,
-                    Trainer)
+                    Trainer, plateau)
 from . import train as _train
 
 
@@ -35,21 +35,6 @@ def ship(run_dir: str | Path, robot: str, which: str = "best") -> Path:
     return dst
 
 
-def plateau(evaluations: list[dict], share: float = 0.2, tol: float = 0.1) -> dict:
-    """Whether a held-out curve has flattened: the best held-out ISE of the last ``share``
-    of the steps improves on the best before them by less than ``tol`` (relative).
-    Returns {"reached", "improvement", "rule"}."""
-    last = evaluations[-1]["steps"]
-    cut = (1.0 - share) * last
-    before = [e["ise"] for e in evaluations if e["steps"] <= cut]
-    best_before = min(before) if before else float("inf")
-    best_all = min(e["ise"] for e in evaluations)
-    improvement = 1.0 - best_all / best_before if np.isfinite(best_before) else 1.0
-    return {"reached": bool(improvement < tol), "improvement": round(float(improvement), 4),
-            "rule": f"the last {share:.0%} of the steps improve the best held-out ISE by less "
-                    f"than {tol:.0%}"}
-
-
 def _per_robot(key: str, fallback=None) -> str:
     return ", ".join(f"{r} {PRESETS[r].get(key, fallback):,}" for r in sorted(PRESETS))
 
@@ -61,6 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=None,
                    help="total env steps to reach (continuing: the new total, above the "
                         f"steps done); default per robot: {_per_robot('steps')}")
+    p.add_argument("--until-plateau", action="store_true",
+                   help="stop at the first held-out evaluation where the curve has flattened "
+                        "(the last 20%% of the steps improve the best held-out ISE by less "
+                        "than 10%%, with 2 evaluations in them); --steps is then the cap "
+                        "(default: train to --steps)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --run-dir from its checkpoint (default: a new run)")
     p.add_argument("--from-shipped", action="store_true",
@@ -133,13 +123,16 @@ def main(argv=None) -> None:
                       eval_seeds=tuple(10 ** 6 + i for i in range(n_eval)))
     try:
         trainer.run(steps, resume=a.resume, eval_every=a.eval_every or PRESETS[robot]["eval_every"],
-                    checkpoint_every=a.checkpoint_every, from_agent=agent)
+                    checkpoint_every=a.checkpoint_every, from_agent=agent,
+                    until_plateau=a.until_plateau)
     except (RunRefused, FileNotFoundError) as e:
         p.error(str(e))
     last = trainer.history[-1]
     lines = [f"steps={last['steps']}", f"eval_ise={last['ise']:.6g}",
              f"best_eval_ise={trainer.best_ise:.6g}", f"zero_input_ise={trainer.zero['ise']:.6g}",
-             f"training_wall_s={trainer.wall_s:.0f}", f"elapsed_s={trainer.elapsed_s:.0f}"]
+             f"training_wall_s={trainer.wall_s:.0f}", f"elapsed_s={trainer.elapsed_s:.0f}",
+             f"stopped_by={trainer.stopped_by}",
+             f"plateau={plateau(trainer.history)['reached']}"]
     if a.ship:
         from .plots import training_curve
         dst = ship(run_dir, robot, a.ship)

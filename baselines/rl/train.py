@@ -96,6 +96,29 @@ def evaluate(controller, env_id: str, seeds=EVAL_SEEDS, env_kwargs: dict | None 
             "return": float(np.mean(ret))}
 
 
+#: the fewest held-out evaluations in the last share of a curve before it may count as flat
+PLATEAU_MIN_EVALS = 2
+
+
+def plateau(evaluations: list[dict], share: float = 0.2, tol: float = 0.1,
+            min_evals: int = PLATEAU_MIN_EVALS) -> dict:
+    """Whether a held-out curve has flattened: the best held-out ISE of the last ``share``
+    of the steps improves on the best before them by less than ``tol`` (relative), with at
+    least ``min_evals`` evaluations in that last share (one noisy point is no plateau).
+    Returns {"reached", "improvement", "rule"}."""
+    last = evaluations[-1]["steps"]
+    cut = (1.0 - share) * last
+    before = [e["ise"] for e in evaluations if e["steps"] <= cut]
+    n_last = sum(e["steps"] > cut for e in evaluations)
+    best_before = min(before) if before else float("inf")
+    best_all = min(e["ise"] for e in evaluations)
+    improvement = 1.0 - best_all / best_before if np.isfinite(best_before) else 1.0
+    return {"reached": bool(improvement < tol and n_last >= min_evals),
+            "improvement": round(float(improvement), 4), "evaluations_in_last_share": n_last,
+            "rule": f"the last {share:.0%} of the steps improve the best held-out ISE by less "
+                    f"than {tol:.0%} (at least {min_evals} evaluations in them)"}
+
+
 class Trainer:
     """One training run: its folder holds checkpoints, the evaluation log and best/final agents.
 
@@ -295,18 +318,22 @@ class Trainer:
                        "scale": self.reward_scale, "floor": REWARD_FLOOR},
             "evaluation": {"env_id": self.env_id, "seeds": list(self.eval_seeds), **(evaluation or {})},
             "evaluations": self.history, "replay_refills": self.refills,
-            "continued_from": self.continued_from, "versions": versions(),
+            "continued_from": self.continued_from, "stopped_by": self.stopped_by,
+            "versions": versions(),
         }
 
     # -- the run ----------------------------------------------------------------------
     def run(self, steps: int, resume: bool = False, eval_every: int = 10_000,
             checkpoint_every: int = 20_000, progress: bool = True,
-            from_agent: str | Path | None = None):
+            from_agent: str | Path | None = None, until_plateau: bool = False):
         """Train until ``steps`` environment steps in all; returns the model.
 
         ``resume`` continues the run's checkpoint, ``from_agent`` an agent (zip + card, e.g.
-        a shipped one) in a new run folder. Raises :class:`RunRefused` (before any work)
-        if no step or no gradient update would be done.
+        a shipped one) in a new run folder. ``until_plateau`` stops earlier, after the first
+        held-out evaluation at which the curve has flattened (:func:`plateau`, with at least
+        :data:`PLATEAU_MIN_EVALS` evaluations in its last share): ``steps`` is then the cap.
+        Sets :attr:`stopped_by` to ``"plateau"``, ``"steps"`` or ``"interrupt"``. Raises
+        :class:`RunRefused` (before any work) if no step or no gradient update would be done.
         """
         import torch
         from stable_baselines3.common.utils import set_random_seed
@@ -337,12 +364,18 @@ class Trainer:
             self.zero = evaluate(ZeroInput(), self.env_id, self.eval_seeds, self.env_kwargs)
             self.history = []
             self._evaluate(model, SB3Policy, None)    # the untrained policy: the curve's start
+        self.until_plateau = bool(until_plateau)
+        self.stopped_by = None
         try:
             done = True
             if refill:
                 done = self._refill(model, start + refill, progress)
             if done:
                 done = self._learn(model, steps, progress, eval_every, checkpoint_every)
+            if not done:
+                self.stopped_by = "interrupt"
+            elif self.stopped_by is None:
+                self.stopped_by = "steps"
             if not self.history or self.history[-1]["steps"] != model.num_timesteps:
                 self._evaluate(model, SB3Policy, None)
             self.save_checkpoint(model)
@@ -401,6 +434,9 @@ class Trainer:
                     self.bar.set_postfix(ise=f"{trainer.history[-1]['ise']:.3g}",
                                          zero=f"{trainer.zero['ise']:.3g}")
                     self.t0 = time.perf_counter()   # evaluation time is not training time
+                    if trainer.until_plateau and plateau(trainer.history)["reached"]:
+                        trainer.stopped_by = "plateau"
+                        return False                # model.learn ends here
                 if self.num_timesteps >= self.next_ckpt:
                     self.next_ckpt += checkpoint_every
                     self.clock()
@@ -420,6 +456,9 @@ class Trainer:
             if callback.t0 is not None:
                 callback.clock()
                 callback.bar.close()
+
+    until_plateau = False
+    stopped_by: str | None = None
 
     def _evaluate(self, model, policy_cls, logger) -> None:
         card = self.card(model, None)
