@@ -144,7 +144,7 @@ def _polar_exact(F, q, R):
 # ---------------------------------------------------------------------------
 @nb.njit(cache=True, fastmath=True)
 def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fixed,
-                 f, kv, with_kv=True):
+                 f, kv, with_kv, trace, hvec):
     """Per-tet rotations, elastic forces, and the warped stiffness K_w.
 
     Args:
@@ -161,6 +161,8 @@ def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fi
         n_fixed: the number of clamped nodes (they come first).
         f: (N, 3) elastic force [mN], overwritten.
         kv: (N, 3) K_w v [mN/s], overwritten (computed when ``with_kv``).
+        trace: (E,) tr(R^T F) - 3 of each tet, overwritten (for :func:`prism_pass`).
+        hvec: (E, 4, 3) R g_a of each tet [1/mm], overwritten (for :func:`prism_pass`).
 
     Returns the smallest det F over the tets (<= 0: an inverted element).
     """
@@ -201,6 +203,7 @@ def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fi
                     s += R[k, i] * F[k, j]
                 T[i, j] = s
         tr = T[0, 0] + T[1, 1] + T[2, 2] - 3.0
+        trace[e] = tr
         for i in range(3):
             for j in range(3):
                 P[i, j] = mu * (T[i, j] + T[j, i])
@@ -215,13 +218,14 @@ def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fi
             for i in range(3):
                 f[na, i] -= V * (T[i, 0] * g[e, a, 0] + T[i, 1] * g[e, a, 1]
                                  + T[i, 2] * g[e, a, 2])
+        for a in range(4):
+            for i in range(3):
+                h[a, i] = R[i, 0] * g[e, a, 0] + R[i, 1] * g[e, a, 1] + R[i, 2] * g[e, a, 2]
+                hvec[e, a, i] = h[a, i]
         if not (assemble or with_kv):
             continue
         # K_w v, matrix-free: kv_a = V [mu Gv g_a + mu W^T h_a + lam tr(W) h_a] with
         # Gv = sum_b v_b g_b^T and W = sum_b v_b h_b^T
-        for a in range(4):
-            for i in range(3):
-                h[a, i] = R[i, 0] * g[e, a, 0] + R[i, 1] * g[e, a, 1] + R[i, 2] * g[e, a, 2]
         if with_kv:
             for i in range(3):
                 for j in range(3):
@@ -449,19 +453,18 @@ class SparsePattern:
 
 
 @nb.njit(cache=True, fastmath=True)
-def prism_pass(x, v, tets, g, vol, quats, pnodes, pslot, pvol, lam, kscale, ab, ld,
+def prism_pass(v, tets, vol, trace, hvec, pnodes, pslot, pvol, lam, kscale, ab, ld,
                n_fixed, f, kv, with_kv, press, bvec):
     """The volumetric (lam) part averaged over each prism of 3 tets (B-bar).
 
     With theta_p = sum_e V_e (tr(R_e^T F_e) - 3) / V_p, the prism's energy is
     lam / 2 V_p theta_p^2, its force -lam theta_p b_A on prism node A and its
-    stiffness lam / V_p b_A b_B^T, with b_A = sum_e V_e R_e g_{e,A}. Uses the
-    rotations in ``quats`` (run :func:`element_pass` first). ADDS to f, kv (when
-    ``with_kv``) and ab (when it has entries); writes press[e] = lam theta_p for
-    each tet and bvec (P, 6, 3) = b. Returns the volumetric energy [uJ].
+    stiffness lam / V_p b_A b_B^T, with b_A = sum_e V_e R_e g_{e,A}. Reads each tet's
+    trace and R_e g_{e,a} from ``trace``, ``hvec`` (run :func:`element_pass` first).
+    ADDS to f, kv (when ``with_kv``) and ab (when it has entries); writes
+    press[e] = lam theta_p for each tet and bvec (P, 6, 3) = b. Returns the volumetric
+    energy [uJ].
     """
-    R = np.empty((3, 3))
-    F = np.empty((3, 3))
     b = np.empty((6, 3))
     assemble = ab.shape[0] > 0
     energy = 0.0
@@ -470,23 +473,12 @@ def prism_pass(x, v, tets, g, vol, quats, pnodes, pslot, pvol, lam, kscale, ab, 
         theta = 0.0
         for t in range(3):
             e = 3 * p + t
-            _quat_to_mat(quats[e], R)
-            for i in range(3):
-                for j in range(3):
-                    s = 0.0
-                    for a in range(4):
-                        s += x[tets[e, a], i] * g[e, a, j]
-                    F[i, j] = s
-            tr = -3.0
-            for i in range(3):
-                tr += R[0, i] * F[0, i] + R[1, i] * F[1, i] + R[2, i] * F[2, i]
             V = vol[e]
-            theta += V * tr
+            theta += V * trace[e]
             for a in range(4):
                 A = pslot[e, a]
                 for i in range(3):
-                    b[A, i] += V * (R[i, 0] * g[e, a, 0] + R[i, 1] * g[e, a, 1]
-                                    + R[i, 2] * g[e, a, 2])
+                    b[A, i] += V * hvec[e, a, i]
         Vp = pvol[p]
         theta /= Vp
         energy += 0.5 * lam * Vp * theta * theta
@@ -690,15 +682,21 @@ def barrier_blocks(x, tets, g, vol, kappa, J0, consistent, out):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=True)
 def min_det(x, tets, g):
     """The smallest det F over the tets at positions x (<= 0: an inverted element)."""
-    F = np.empty((3, 3))
-    C = np.empty((3, 3))
     jmin = np.inf
+    f = np.empty(9)
     for e in range(tets.shape[0]):
-        _deformation(x, tets, g, e, F)
-        J = _cofactor(F, C)
+        f[:] = 0.0
+        for a in range(4):
+            n = tets[e, a]
+            for i in range(3):
+                xi = x[n, i]
+                for j in range(3):
+                    f[3 * i + j] += xi * g[e, a, j]
+        J = (f[0] * (f[4] * f[8] - f[5] * f[7]) - f[1] * (f[3] * f[8] - f[5] * f[6])
+             + f[2] * (f[3] * f[7] - f[4] * f[6]))
         if J < jmin:
             jmin = J
     return jmin

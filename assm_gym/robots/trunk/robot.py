@@ -17,7 +17,12 @@ reference model's semantics; halved where it would invert a tet):
     (M (1 + h a) + h (h + b) K_w) dv = h [f(x) + f_g + B u - a M v - (h + b) K_w v],
     v <- v + dv,   x <- x + h v,
 
-with the banded Cholesky solve of :mod:`.fem`. The cable forces are explicit.
+solved, with the banded Cholesky of :mod:`.fem`, for the new velocity v + dv itself:
+moving A v to the right-hand side cancels its K_w v terms,
+
+    (M (1 + h a) + h (h + b) K_w) (v + dv) = M v + h [f(x) + f_g + B u],
+
+the same step without the product K_w v. The cable forces are explicit.
 
 State (``Trunk.state``): ``[x (3N), v (3N), q (4E')]``: node positions [mm] and
 velocities [mm/s] of all N nodes (the FE phase space, n = 6N; ``fe_state``), then the
@@ -35,7 +40,6 @@ import time
 
 import numpy as np
 from scipy import sparse
-from scipy.linalg.blas import dsbmv
 from scipy.sparse.linalg import splu
 
 from ..base import Robot, SimulationDiverged
@@ -169,6 +173,8 @@ class Trunk(Robot):
         self._no_ab = np.zeros(0)
         self._f = np.zeros((m.n_nodes, 3))
         self._kv = np.zeros((m.n_nodes, 3))
+        self._trace = np.zeros(len(self.tets))              # element_pass -> prism_pass
+        self._hvec = np.zeros((len(self.tets), 4, 3))
         self._pattern = fem.SparsePattern(self.tets, self.n_fixed, m.n_nodes)
         self.x = m.nodes.copy()
         self.v = np.zeros_like(self.x)
@@ -183,7 +189,7 @@ class Trunk(Robot):
         """Exact polar rotations at positions x into q; returns min det F."""
         jmin = fem.element_pass(x, x, self.tets, self.g, self.vol, self.mu,
                                 self._lam_t, q, 0, 0.0, self._no_ab, 1, 0,
-                                self._f, self._kv, False)
+                                self._f, self._kv, False, self._trace, self._hvec)
         self._vol_energy = self._prism(x, x, q, 0.0, self._no_ab, False)
         self._bar_energy = self._barrier(x, x, 0.0, self._no_ab, False)
         return jmin
@@ -193,7 +199,7 @@ class Trunk(Robot):
         force/K_w v buffers and the band; returns their energy [uJ]."""
         if self.volumetric != "prism":
             return 0.0
-        return fem.prism_pass(x, v, self.tets, self.g, self.vol, q, self.pnodes,
+        return fem.prism_pass(v, self.tets, self.vol, self._trace, self._hvec, self.pnodes,
                               self.pslot, self.pvol, self.lam, kscale, ab, self.kd + 1,
                               self.n_fixed, self._f, self._kv, with_kv, self._press,
                               self._bvec)
@@ -380,9 +386,11 @@ class Trunk(Robot):
         kscale = h * (h + b)
         jmin = fem.element_pass(self.x, self.v, self.tets, self.g, self.vol, self.mu,
                                 self._lam_t, q, self.polar_iters, kscale, self._ab_flat,
-                                self.kd + 1, nf, self._f, self._kv, False)
+                                self.kd + 1, nf, self._f, self._kv, False, self._trace,
+                                self._hvec)
         self._prism(self.x, self.v, q, kscale, self._ab_flat, False)
-        self._barrier(self.x, self.v, kscale, self._ab_flat, False)
+        if jmin < self.J0 + 1e-6:     # the barrier adds nothing while every det F >= J0
+            self._barrier(self.x, self.v, kscale, self._ab_flat, False)
         if not jmin > 0 and self.kappa == 0.0:      # nothing pushes an inverted tet back
             raise SimulationDiverged(
                 f"trunk: inverted element (det F = {jmin:.3g}) at t = {self.time:.3f} s")
@@ -391,20 +399,18 @@ class Trunk(Robot):
         f = self._f
         f += self.f_grav
         self.cables.forces(self.x, u, f)
-        vf = self.v[nf:].ravel()
-        kv = dsbmv(self.kd, 1.0 / kscale, ab, vf, lower=1)      # K v from the band
-        rhs = h * (f[nf:].ravel() - a * self.m_free * vf - (h + b) * kv)
+        rhs = self.m_free * self.v[nf:].ravel() + h * f[nf:].ravel()     # M v + h f
         ab[0] += self.m_free * (1.0 + h * a)
         if tm is not None:
             t2 = time.perf_counter()
         try:
-            dv, _ = fem.banded_solve(ab, rhs)
+            v_free, _ = fem.banded_solve(ab, rhs)             # the new velocity v + dv
         except np.linalg.LinAlgError as exc:
             raise SimulationDiverged(f"trunk: {exc} at t = {self.time:.3f} s") from None
         if tm is not None:
             t3 = time.perf_counter()
-        v = self.v.copy()
-        v[nf:] += dv.reshape(-1, 3)
+        v = np.zeros_like(self.v)
+        v[nf:] = v_free.reshape(-1, 3)
         x = self.x + h * v
         if not (np.all(np.isfinite(x)) and np.max(np.abs(v)) < 1e6):
             raise SimulationDiverged(f"trunk: non-finite or exploding state at "
@@ -522,6 +528,9 @@ class Trunk(Robot):
         q = self.q.copy()
         el = fem.elastic_energy(self.x, self.tets, self.g, self.vol, self.mu, self._lam_t, q)
         f, kv, press, bv = self._f.copy(), self._kv.copy(), self._press.copy(), self._bvec.copy()
+        fem.element_pass(self.x, self.x, self.tets, self.g, self.vol, self.mu, self._lam_t,
+                         q, -1, 0.0, self._no_ab, 1, 0, self._f, self._kv, False,
+                         self._trace, self._hvec)     # the tets' traces at x, rotations q
         el += self._prism(self.x, self.x, q, 0.0, self._no_ab, False)
         el += self._barrier(self.x, self.x, 0.0, self._no_ab, False)
         self._f, self._kv, self._press, self._bvec = f, kv, press, bv
@@ -530,11 +539,7 @@ class Trunk(Robot):
 
     def min_volume_ratio(self) -> float:
         """Smallest det F over the tets (<= 0: an inverted element)."""
-        q = self.q.copy()
-        return float(fem.element_pass(self.x, self.v, self.tets, self.g, self.vol,
-                                      self.mu, self._lam_t, q, 1, 0.0, self._no_ab, 1, 0,
-                                      np.zeros_like(self.x), np.zeros_like(self.x),
-                                      False))
+        return float(fem.min_det(self.x, self.tets, self.g))
 
     def linear_spectrum(self, state=None, k: int = 8, sigma: complex = 0.0):
         """The k eigenvalues [1/s] nearest ``sigma`` of the linearisation
