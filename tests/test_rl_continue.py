@@ -227,3 +227,26 @@ def test_until_plateau_stops_training_at_the_verdict(tmp_path, monkeypatch):
                       eval_seeds=SEEDS, env_kwargs=SHORT)
     model = trainer.run(300, eval_every=100, checkpoint_every=10 ** 6, progress=False)
     assert trainer.stopped_by == "steps" and model.num_timesteps == 300
+
+
+def test_seed_spread_over_run_folders(tmp_path):
+    """--seed-runs: the card's spread is over distinct seeds on the same held-out tracks."""
+    from baselines.rl.cli import seed_spread
+
+    def run(name, seed, ises, eval_seeds=(10 ** 6,), robot="double_pendulum"):
+        d = tmp_path / name
+        d.mkdir()
+        curve = [{"steps": 10_000 * i, "ise": v} for i, v in enumerate(ises)]
+        (d / "final.json").write_text(json.dumps({
+            "seed": seed, "robot": robot, "steps": curve[-1]["steps"], "evaluations": curve,
+            "evaluation": {"seeds": list(eval_seeds)}, "stopped_by": "steps"}))
+        return d
+
+    a, b, c = run("a", 0, [9, 3, 2, 1.0]), run("b", 1, [9, 4, 3]), run("c", 2, [9, 5, 2.5, 2])
+    spread = seed_spread([a, b, c])
+    assert spread["n_seeds"] == 3 and [r["seed"] for r in spread["runs"]] == [0, 1, 2]
+    assert (spread["best_ise_min"], spread["best_ise_median"], spread["best_ise_max"]) == (1.0, 2, 3)
+    with pytest.raises(ValueError, match="same seed"):
+        seed_spread([a, run("d", 0, [5, 4])])
+    with pytest.raises(ValueError, match="held-out tracks"):
+        seed_spread([a, run("e", 3, [5, 4], eval_seeds=(7,))])

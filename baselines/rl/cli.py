@@ -20,8 +20,34 @@ from .train import (EVAL_SEEDS, N_ENVS, PRESETS, RUNTIME_DEFAULTS, SAC_DEFAULTS,
 from . import train as _train
 
 
-def ship(run_dir: str | Path, robot: str, which: str = "best") -> Path:
-    """Copy the run's ``best`` (lowest held-out ISE) or ``final`` agent to ``baselines/agents``."""
+def seed_spread(run_dirs: list[Path]) -> dict:
+    """The spread over training seeds: per run folder (one seed each, trained the same
+    way), its seed, steps, best held-out ISE and plateau verdict, and the median, min and
+    max of the best held-out ISE. Refuses runs of other robots, envs or held-out tracks."""
+    runs = []
+    for d in run_dirs:
+        final = json.loads((Path(d) / "final.json").read_text())
+        runs.append({"run": str(d), "seed": final["seed"], "robot": final["robot"],
+                     "eval_seeds": final["evaluation"]["seeds"], "steps": final["steps"],
+                     "best_ise": min(e["ise"] for e in final["evaluations"]),
+                     "plateau": plateau(final["evaluations"])["reached"],
+                     "stopped_by": final.get("stopped_by")})
+    for r in runs[1:]:
+        if (r["robot"], r["eval_seeds"]) != (runs[0]["robot"], runs[0]["eval_seeds"]):
+            raise ValueError(f"{r['run']}: another robot or other held-out tracks than "
+                             f"{runs[0]['run']}")
+    if len({r["seed"] for r in runs}) < len(runs):
+        raise ValueError("two runs of the same seed: the spread needs distinct seeds")
+    best = np.array([r["best_ise"] for r in runs])
+    return {"runs": runs, "n_seeds": len(runs), "best_ise_median": float(np.median(best)),
+            "best_ise_min": float(best.min()), "best_ise_max": float(best.max()),
+            "what": "best held-out ISE of each seed's run, on the same held-out tracks"}
+
+
+def ship(run_dir: str | Path, robot: str, which: str = "best",
+         seed_runs: list[Path] | None = None) -> Path:
+    """Copy the run's ``best`` (lowest held-out ISE) or ``final`` agent to ``baselines/agents``;
+    ``seed_runs`` (other seeds' run folders) puts the spread over seeds on its card."""
     src = Path(run_dir) / f"{which}.zip"
     dst = AGENTS_DIR / f"{robot_name(robot)}.zip"
     card = json.loads(src.with_suffix(".json").read_text())
@@ -30,6 +56,8 @@ def ship(run_dir: str | Path, robot: str, which: str = "best") -> Path:
     card["trained_steps"], card["trained_wall_s"] = final["steps"], final["wall_s"]
     card["shipped"] = which
     card["plateau"] = plateau(final["evaluations"])
+    if seed_runs:
+        card["seed_spread"] = seed_spread([Path(run_dir), *map(Path, seed_runs)])
     atomic_write(dst, src.read_bytes())
     atomic_write(dst.with_suffix(".json"), (json.dumps(card, indent=1) + "\n").encode())
     return dst
@@ -91,6 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "and plot its curve in benchmarks/figures; with --resume and no "
                         "--steps, ship the finished run without training (default: ship "
                         "nothing)")
+    p.add_argument("--seed-runs", nargs="+", default=None, metavar="RUN_DIR",
+                   help="with --ship: run folders of other seeds, trained the same way; the "
+                        "card records the spread of the best held-out ISE over all the seeds "
+                        "(default: none)")
     return p
 
 
@@ -110,9 +142,11 @@ def main(argv=None) -> None:
         if (run_dir / "checkpoint" / "state.json").exists():
             p.error(f"{run_dir} already holds a run: continue it with --resume, or give "
                     f"another --run-dir")
+    if a.seed_runs and not a.ship:
+        p.error("--seed-runs goes with --ship")
     if a.ship and a.resume and a.steps is None:      # ship a finished run as it is
         from .plots import training_curve
-        dst = ship(run_dir, robot, a.ship)
+        dst = ship(run_dir, robot, a.ship, a.seed_runs)
         print(f"shipped={dst}\ncurve={training_curve(dst.with_suffix('.json'))}")
         return
     steps = a.steps or PRESETS[robot]["steps"]
@@ -135,7 +169,7 @@ def main(argv=None) -> None:
              f"plateau={plateau(trainer.history)['reached']}"]
     if a.ship:
         from .plots import training_curve
-        dst = ship(run_dir, robot, a.ship)
+        dst = ship(run_dir, robot, a.ship, a.seed_runs)
         lines += [f"shipped={dst}", f"curve={training_curve(dst.with_suffix('.json'))}"]
     print("\n".join(lines + [f"wall_s={time.perf_counter() - t_start:.0f}"]))
 
