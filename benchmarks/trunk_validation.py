@@ -276,17 +276,27 @@ def main() -> None:
     except ValueError:
         nan_raises = True
     x = robot.x.copy()
-    x[n] = x[n - m.nodes_per_layer] + np.array([0, 0, 2.0])
-    robot.state = np.concatenate([x.ravel(), np.zeros(x.size)])
-    try:
+    x[n] = x[n - m.nodes_per_layer] + np.array([0, 0, 2.0])     # tip node above its layer
+    inverted = np.concatenate([x.ravel(), np.zeros(x.size)])
+    robot.state = inverted
+    j0 = robot.min_volume_ratio()
+    for _ in range(50):                  # the barrier pushes the inverted tets back
         robot.step(np.zeros(8))
+    j1 = robot.min_volume_ratio()
+    pushed_back = bool(j0 <= 0 < j1 and np.all(np.isfinite(robot.state)))
+    bare = Trunk(barrier=None)           # without it nothing does: the step raises
+    bare.state = inverted
+    try:
+        bare.step(np.zeros(8))
         inv_raises = False
     except SimulationDiverged as exc:
         inv_raises = True
-        print(f"  inverted element: {exc}")
+        print(f"  without the barrier: {exc}")
     print(f"bad input: clipped {nclip} of 2 out-of-box inputs; NaN raises: {nan_raises}; "
-          f"inverted element raises SimulationDiverged: {inv_raises}")
-    out["trunk_bad_input_ok"] = int(nclip == 2 and nan_raises and inv_raises)
+          f"an inverted tet (min det F {j0:.3g}) pushed back by the barrier within 0.5 s "
+          f"(min det F {j1:.3g}): {pushed_back}; without the barrier the step raises "
+          f"SimulationDiverged: {inv_raises}")
+    out["trunk_bad_input_ok"] = int(nclip == 2 and nan_raises and pushed_back and inv_raises)
 
     for k, v in out.items():
         print(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}")

@@ -193,13 +193,14 @@ def test_plateau_rule_on_a_curve():
     with at least two evaluations in that last share."""
     from baselines.rl.train import plateau
     curve = lambda ises: [{"steps": 10_000 * i, "ise": v} for i, v in enumerate(ises)]
-    flat = curve([10, 5, 3, 2.0, 1.9, 1.95, 1.9, 1.9, 1.88, 1.87, 1.86])  # 1.88 by 80k -> 1.86
+    flat = curve([10, 5, 3, 2.0, 1.9, 1.95, 1.9, 1.9, 1.88, 1.87, 1.86, 1.9, 1.9, 1.9, 1.9,
+                  1.9])     # 1.88 by 120k -> 1.86 at 100k: in (120k, 150k] nothing better
     verdict = plateau(flat)
-    assert verdict["reached"] and verdict["improvement"] == pytest.approx(1 - 1.86 / 1.88, abs=1e-4)
-    assert verdict["evaluations_in_last_share"] == 2
-    one_point = plateau(curve([10, 5, 3, 2.0, 1.95, 1.9]))   # only 50k lies in (40k, 50k]
-    assert not one_point["reached"] and plateau(curve([10, 5, 3, 2.0, 1.95, 1.9]),
-                                                min_evals=1)["reached"]
+    assert verdict["reached"] and verdict["improvement"] == pytest.approx(0.0, abs=1e-4)
+    assert verdict["evaluations_in_last_share"] == 3
+    pair = plateau(flat[:11])     # (80k, 100k] holds two points: not enough
+    assert not pair["reached"] and plateau(flat[:11], min_evals=2)["reached"]
+    assert pair["improvement"] == pytest.approx(1 - 1.86 / 1.88, abs=1e-4)
     falling = plateau(curve([10, 5, 3, 2.0, 1.5, 1.0]))   # 1.5 by 40k -> 1.0: a third
     assert not falling["reached"] and falling["improvement"] == pytest.approx(1 / 3, abs=1e-3)
 

@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--until-plateau", action="store_true",
                    help="stop at the first held-out evaluation where the curve has flattened "
                         "(the last 20%% of the steps improve the best held-out ISE by less "
-                        "than 10%%, with 2 evaluations in them); --steps is then the cap "
+                        "than 10%%, with 3 evaluations in them); --steps is then the cap "
                         "(default: train to --steps)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --run-dir from its checkpoint (default: a new run)")

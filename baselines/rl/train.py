@@ -97,7 +97,8 @@ def evaluate(controller, env_id: str, seeds=EVAL_SEEDS, env_kwargs: dict | None 
 
 
 #: the fewest held-out evaluations in the last share of a curve before it may count as flat
-PLATEAU_MIN_EVALS = 2
+#: (two let a pair of noisy points after a steep fall stop a run: the trunk at 100k steps)
+PLATEAU_MIN_EVALS = 3
 
 
 def plateau(evaluations: list[dict], share: float = 0.2, tol: float = 0.1,
