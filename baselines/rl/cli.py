@@ -56,6 +56,7 @@ def ship(run_dir: str | Path, robot: str, which: str = "best",
     card["trained_steps"], card["trained_wall_s"] = final["steps"], final["wall_s"]
     card["shipped"] = which
     card["plateau"] = plateau(final["evaluations"])
+    card["stopped_by"] = final.get("stopped_by")     # the run's end, not the best's moment
     if seed_runs:
         card["seed_spread"] = seed_spread([Path(run_dir), *map(Path, seed_runs)])
     atomic_write(dst, src.read_bytes())
