@@ -330,6 +330,9 @@ def main(argv=None) -> None:
                     help="the grid's input costs (default: total target)")
     ap.add_argument("--horizon", type=int, nargs="+", help="the grid's horizons (default: GRID)")
     ap.add_argument("--Ru", type=float, nargs="+", help="the grid's Ru values (default: GRID)")
+    ap.add_argument("--obstacle-margin", type=float, nargs="+",
+                    help="the obstacles family's margins [workspace units] (default: "
+                         "OBSTACLE_GRID); widen it where a choice lies on its edge")
     ap.add_argument("--n-jobs", type=int, default=1)
     ap.add_argument("--rescore", type=Path, nargs="+", metavar="CSV",
                     help="score the episodes of earlier runs' per-episode CSVs (those in this "
@@ -346,7 +349,7 @@ def main(argv=None) -> None:
         ap.error(f"unknown models for {args.robot}: {bad}; known: {MODELS[args.robot]}")
     grid = dict({"obstacles": OBSTACLE_GRID, "planar": CHECK_GRID, "above": CHECK_GRID}.get(
         args.family, GRID[args.robot]))
-    for k in ("input_cost", "horizon", "Ru"):
+    for k in ("input_cost", "horizon", "Ru", "obstacle_margin"):
         if getattr(args, k) and k in grid:
             grid[k] = getattr(args, k)
     keys = list(grid)

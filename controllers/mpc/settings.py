@@ -60,12 +60,10 @@ def _paper(recipe: str, interpolation: str, s: MPCSettings, koopman_Ru=None,
     return _row(recipe, interpolation, adiabatic=s, first=s, zeroth=s, koopman=koop, **extra)
 
 
-# the trunk's free rows come from the sweep per model on the barrier trunk; its planar and
-# obstacles rows are still those of the earlier protocol (the one row chosen for the three
-# aSSM variants by the geometric mean of their scores, Koopman with the target cost and TPWL
-# with the total cost), not yet swept per model (benchmarks/mpc_sweep.py's docstring)
+# the trunk's rows come from the sweeps per model on the barrier trunk: free first, then
+# planar and obstacles from each model's free row (benchmarks/mpc_sweep.py's docstring)
 _TRUNK_FREE = _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")
-_TRUNK_PLANAR = _TRUNK_FREE.replace(input_cost="total")
+_TPWL_FREE = _s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total")
 _TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=0.5)
 
 TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
@@ -93,13 +91,16 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # the model's own static input at each target (docs/mpc.md, "The static-height bias")
     ("trunk", "free", "tuned"): _row(
         "trunk_5d", "midw", adiabatic=_TRUNK_FREE, first=_TRUNK_FREE, zeroth=_TRUNK_FREE,
-        koopman=_TRUNK_FREE, tpwl=_s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total")),
-    # benchmarks/results/mpc_sweep_trunk_planar.csv: the free row's horizon and Ru, the input
-    # cost chosen on planar training tracks (x-y scored, z = 0 below the bowl): total 1.00,
-    # target 1.17
+        koopman=_TRUNK_FREE, tpwl=_TPWL_FREE),
+    # benchmarks/results/mpc_sweep_trunk_planar_summary.csv: each model's free horizon and Ru,
+    # the input cost chosen on planar training tracks (x-y scored, z = 0 below the bowl),
+    # seeds 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be left out): aSSM
+    # total 0.110 (0.30, 5/5; target 1.10x), first target 0.093 (1.00, 0/5; total 1.03x: a
+    # tie), zeroth target 0.461 (0.55; its only cost), Koopman target 0.029 (0.43, 5/5;
+    # total 3.3x), TPWL total 112 (0.39; its only cost)
     ("trunk", "planar", "tuned"): _row(
-        "trunk_5d", "midw", adiabatic=_TRUNK_PLANAR, first=_TRUNK_PLANAR, zeroth=_TRUNK_PLANAR,
-        koopman=_TRUNK_PLANAR.replace(input_cost="target"), tpwl=_TRUNK_PLANAR),
+        "trunk_5d", "midw", adiabatic=_TRUNK_FREE.replace(input_cost="total"),
+        first=_TRUNK_FREE, zeroth=_TRUNK_FREE, koopman=_TRUNK_FREE, tpwl=_TPWL_FREE),
     # the free row with the paper's 0.05 s horizon; the margin and the input cost from
     # benchmarks/results/mpc_sweep_trunk_obstacles.csv (the fewest runs deeper than 0.05 mm,
     # then the score: target 1.47, total 1.81 at 0.5 mm)
