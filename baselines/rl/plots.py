@@ -28,9 +28,12 @@ def training_curve(card_path: str | Path, out: str | Path | None = None) -> Path
     b.set(xlabel="env steps", ylabel="episode return (env reward)", title="held-out return")
     if card.get("shipped") == "best":
         a.axvline(card["steps"], color="C2", lw=0.8, label="shipped")
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
     for ax in (a, b):
         ax.grid(alpha=0.3)
         ax.legend()
+        ax.xaxis.set_major_locator(MaxNLocator(6, integer=True))
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp.png")
     fig.savefig(tmp, dpi=110)
