@@ -122,7 +122,7 @@ GRID = {
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
            "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=1)}
-OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5], input_cost=COSTS)
+OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5, 1.0], input_cost=COSTS)
 OBSTACLE_HORIZON = 5  # the paper's 0.05 s horizon with constraints (trunk dt = 0.01 s)
 # the check families (planar: x-y scored, the plane z = 0 below the bowl, as a planar
 # track has it; above: the bowl lifted out of reach): each model's free row with each cost

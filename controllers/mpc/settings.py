@@ -64,7 +64,7 @@ def _paper(recipe: str, interpolation: str, s: MPCSettings, koopman_Ru=None,
 # planar and obstacles from each model's free row (benchmarks/mpc_sweep.py's docstring)
 _TRUNK_FREE = _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")
 _TPWL_FREE = _s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total")
-_TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=0.5)
+_TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=1.0)
 
 TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # benchmarks/results/mpc_sweep_double_pendulum_free_summary.csv: horizon 10 x Ru {1e-1 ..
@@ -101,13 +101,17 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     ("trunk", "planar", "tuned"): _row(
         "trunk_5d", "midw", adiabatic=_TRUNK_FREE.replace(input_cost="total"),
         first=_TRUNK_FREE, zeroth=_TRUNK_FREE, koopman=_TRUNK_FREE, tpwl=_TPWL_FREE),
-    # the free row with the paper's 0.05 s horizon; the margin and the input cost from
-    # benchmarks/results/mpc_sweep_trunk_obstacles.csv (the fewest runs deeper than 0.05 mm,
-    # then the score: target 1.47, total 1.81 at 0.5 mm)
+    # each model's free row with the paper's 0.05 s horizon; the margin {0.1, 0.25, 0.5, 1} mm
+    # and the input cost from benchmarks/results/mpc_sweep_trunk_obstacles_summary.csv (the
+    # fewest seeds of 101-105 deeper than 0.05 mm into an obstacle, then the score). Only a
+    # 1 mm margin keeps every aSSM variant's seeds out (0 of 5; 0.5 mm: 1-2 of 5), at a
+    # median ISE of 27.9 (aSSM), 26.8 (first), 28.3 (zeroth) mm^2 s against 17.6-19.9 at
+    # 0.5 mm; Koopman violates on 4 of 5 seeds at every margin (1 mm, total: 115); TPWL on
+    # none, and its ISE (4953) does not depend on the margin
     ("trunk", "obstacles", "tuned"): _row(
         "trunk_5d", "midw", adiabatic=_TRUNK_OBSTACLES, first=_TRUNK_OBSTACLES,
-        zeroth=_TRUNK_OBSTACLES, koopman=_TRUNK_OBSTACLES,
-        tpwl=_TRUNK_OBSTACLES.replace(input_cost="total")),
+        zeroth=_TRUNK_OBSTACLES, koopman=_TRUNK_OBSTACLES.replace(input_cost="total"),
+        tpwl=_TPWL_FREE.replace(horizon=5, obstacle_margin=0.1)),
     ("trunk", "free", "paper"): _paper("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3),
                                        tpwl=True),
     ("trunk", "obstacles", "paper"): _paper(
