@@ -6,25 +6,28 @@ import numpy as np
 
 
 @numba.njit(cache=True)
+def cofactor3(A, C):
+    """C = cof(A) = det(A) A^-T (also dJ/dF for J = det F); returns det A."""
+    C[0, 0] = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    C[0, 1] = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    C[0, 2] = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    C[1, 0] = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
+    C[1, 1] = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+    C[1, 2] = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
+    C[2, 0] = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+    C[2, 1] = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
+    C[2, 2] = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return A[0, 0] * C[0, 0] + A[0, 1] * C[0, 1] + A[0, 2] * C[0, 2]
+
+
+@numba.njit(cache=True)
 def solve3(A, b):
-    """x = A^-1 b for a 3x3 system (Cramer's rule)."""
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
-    inv = np.empty((3, 3))
-    inv[0, 0] = c00
-    inv[1, 0] = c01
-    inv[2, 0] = c02
-    inv[0, 1] = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
-    inv[1, 1] = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
-    inv[2, 1] = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
-    inv[0, 2] = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
-    inv[1, 2] = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
-    inv[2, 2] = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    """x = A^-1 b for a 3x3 system (Cramer's rule: A^-1 = cof(A)^T / det A)."""
+    C = np.empty((3, 3))
+    det = cofactor3(A, C)
     x = np.empty(3)
     for i in range(3):
-        x[i] = (inv[i, 0] * b[0] + inv[i, 1] * b[1] + inv[i, 2] * b[2]) / det
+        x[i] = (C[0, i] * b[0] + C[1, i] * b[1] + C[2, i] * b[2]) / det
     return x
 
 
