@@ -18,6 +18,11 @@ seen through the MPC core's planning-model protocol, as the MPC uses them:
   MPC on ``*-Random-v0`` training seeds: the MPC's own use of the model) and open loop
   (a fresh random-input response about the origin, |u_d| <= half the input box's half
   range, knots as the probing's controlled runs).
+- **best start** (closed loop): the same k-step errors from the start state r0* that
+  fits the recorded tips k = 0 .. N best (least squares over r0, the local model and the
+  recorded inputs as above): a bound no state estimate can beat (it sees the future). If
+  its errors stay far above Koopman's, the defect is in the reduced dynamics or the input
+  map over the horizon, not in r0.
 - **static map**: the tip the simulator holds (``Robot.static_tip``) at the model's
   static input for a target (the aSSM's u_s(q), Koopman's G z), 8 targets per training
   track, as a share of the target's distance from rest (median, max).
@@ -34,6 +39,8 @@ over its threshold (above 1: off), and ``verdict_<robot>=`` listing the parts th
 off, worst first. The thresholds: chart_lift, the closed loop's k = 0 error over the
 tip's one-step motion (the model's tip at r0 further off than the tip moves in a step);
 one_step_velocity, the offset-corrected k = 1 error over twice Koopman's;
+best_start_prediction, the best start's k = N error over 1.5 times Koopman's offset-corrected
+one (above 1: no observer can close the gap);
 horizon_prediction, the offset-corrected k = N error over 1.5 times Koopman's;
 open_loop_prediction, the open loop's k = N error over twice Koopman's; static_map, the
 median static-map error over twice Koopman's; scp_rejections, rejected SCP steps per
@@ -48,6 +55,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import numpy as np  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
 
 import assm_gym  # noqa: E402,F401
 from assm_gym.robots import make_robot  # noqa: E402
@@ -85,7 +93,7 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dic
     condensed QP Hessian Qz G^T G + Ru S^2 over the horizon (G: the inputs' effect on
     the tips, backward Euler along the roll-out)."""
     starts = np.arange(0, len(U) - N, stride)
-    raw, corr, hold, cond = [], [], [], []
+    raw, corr, hold, cond, best = [], [], [], [], []
     w = U.shape[1]
     for t in starts:
         loc, r0 = pm.localise(_history(obs, t, pm.n_history), None)
@@ -104,6 +112,7 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dic
         raw.append(np.linalg.norm(z - zt, axis=1))
         corr.append(np.linalg.norm(z - z[:1] + zt[:1] - zt, axis=1))
         hold.append(np.linalg.norm(zt[:1] - zt, axis=1))
+        best.append(_best_start_errors(loc, rs[0], U[t:t + N], zt, dt))
         # condensed QP: tips over the horizon as a linear map of the inputs (backward Euler)
         Ad, Bd, _ = backward_euler(lin.A[1:], lin.B[1:], lin.c[1:], dt)
         G = np.zeros((N, z.shape[1], N, w))
@@ -118,7 +127,28 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dic
             G = G.reshape(N * z.shape[1], N * w) * np.tile(S, N)
             cond.append(np.linalg.cond(Qz * G.T @ G + Ru * np.diag(np.tile(S ** 2, N))))
     return {"raw": np.mean(raw, 0), "corrected": np.mean(corr, 0), "hold": np.mean(hold, 0),
+            "best": np.mean(best, 0) if best else np.full(N + 1, np.nan),
             "cond": float(np.median(cond)) if cond else float("nan")}
+
+
+def _best_start_errors(loc, r0, U, zt, dt: float) -> np.ndarray:
+    """Tip errors (N + 1,) of the roll-out under U (N, n_u) from the start state that fits
+    the recorded tips zt (N + 1, n_w) best (least squares from r0)."""
+    def tips(r):
+        rs = [r]
+        for u in U:
+            rs.append(loc.step(rs[-1], u, dt))
+        rs = np.array(rs)
+        lin = loc.linearise(rs, np.concatenate([U[:1], U]))
+        return np.einsum("nij,nj->ni", lin.H, rs) + lin.g
+
+    def residual(r):
+        with np.errstate(all="ignore"):
+            e = (tips(r) - zt).reshape(-1)
+        return np.where(np.isfinite(e), e, 1e6)
+
+    fit = least_squares(residual, np.asarray(r0, float), method="lm", xtol=1e-12, ftol=1e-12)
+    return np.linalg.norm(residual(fit.x).reshape(zt.shape), axis=1)
 
 
 def static_checks(robot, pm, targets) -> dict:
@@ -173,20 +203,23 @@ def main(argv=None) -> None:
               f"failed {sol['solver_failures']}, inputs at a bound "
               f"{' '.join(f'{x:.2f}' for x in sol['at_bound'])}")
         print("model | closed loop k=0, 1, N raw | offset-corrected k=1, N | hold k=1, N | "
-              "open loop k=0, 1, N raw | corrected k=N | QP cond | static map med, max | gain err")
+              "best start k=0, 1, N | open loop k=0, 1, N raw | corrected k=N | QP cond | "
+              "static map med, max | gain err")
         res = {}
         for m, pm in models.items():
-            c = {k: np.mean([e[k] for e in cl[m]], 0) for k in ("raw", "corrected", "hold")}
+            c = {k: np.mean([e[k] for e in cl[m]], 0) for k in ("raw", "corrected", "hold", "best")}
             ol = kstep_errors(pm, ol_run.obs, ol_run.u, dt, N)
             st = static_checks(robot, pm, targets)
             cond = float(np.median([e["cond"] for e in cl[m]]))
             res[m] = dict(k0=c["raw"][0], k1=c["raw"][1], kN=c["raw"][N], k1c=c["corrected"][1],
                           kNc=c["corrected"][N], hold1=c["hold"][1], holdN=c["hold"][N],
+                          best0=c["best"][0], best1=c["best"][1], bestN=c["best"][N],
                           ol_k0=ol["raw"][0], ol_kN=ol["raw"][N], ol_kNc=ol["corrected"][N],
                           cond=cond, **st)
             x = res[m]
             print(f"{m} | {x['k0']:.2e} {x['k1']:.2e} {x['kN']:.2e} | {x['k1c']:.2e} "
-                  f"{x['kNc']:.2e} | {x['hold1']:.2e} {x['holdN']:.2e} | {x['ol_k0']:.2e} "
+                  f"{x['kNc']:.2e} | {x['hold1']:.2e} {x['holdN']:.2e} | {x['best0']:.2e} "
+                  f"{x['best1']:.2e} {x['bestN']:.2e} | {x['ol_k0']:.2e} "
                   f"{ol['raw'][1]:.2e} {x['ol_kN']:.2e} | {x['ol_kNc']:.2e} | {cond:.3g} | "
                   f"{x['map_med']:.3f} {x['map_max']:.3f} | {x['gain_med']:.3f}")
         a, kp = res["adiabatic"], res["koopman"]
@@ -195,6 +228,7 @@ def main(argv=None) -> None:
         parts = {"chart_lift": a["k0"] / a["hold1"],
                  "one_step_velocity": a["k1c"] / (2 * kp["k1c"]),
                  "horizon_prediction": a["kNc"] / (1.5 * kp["kNc"]),
+                 "best_start_prediction": a["bestN"] / (1.5 * kp["kNc"]),
                  "open_loop_prediction": a["ol_kNc"] / (2 * kp["ol_kNc"]),
                  "static_map": a["map_med"] / (2 * kp["map_med"]),
                  "scp_rejections": float(np.sum(sol["scp_rejected"])) / n_ep,

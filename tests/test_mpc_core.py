@@ -300,3 +300,43 @@ def test_tip_offset_removes_a_constant_tip_error_of_the_model(pendulum):
     # measured 0.0427, 0.0427 and 0.0635 rad^2 s
     assert ise["biased"] == pytest.approx(ise["plain"], rel=1e-6)
     assert ise["biased_no_offset"] > 1.3 * ise["plain"]
+
+
+class _NoisyChart(SSMPlanningModel):
+    """A chart whose r0 is off by a fresh random error every step (seeded): the estimate a
+    reduced model gives from a delay vector off its manifold."""
+
+    def __init__(self, model, scale, seed=0):
+        super().__init__(model)
+        self.scale, self.rng = scale, np.random.default_rng(seed)
+
+    def localise(self, history, spec):
+        loc, r0 = super().localise(history, spec)
+        return loc, r0 + self.scale * self.rng.standard_normal(r0.shape)
+
+
+@pytest.mark.parametrize("observer", ["ekf", "mhe"])
+def test_an_observer_recovers_r0_from_the_tip_when_the_chart_is_noisy(pendulum, observer):
+    """``observer`` "ekf" / "mhe" estimate r0 from the model and the observed tips, not
+    the chart alone: with a chart off by 1 rad of noise per step the MPC tracks much
+    better with either than with the chart, and as well as with the clean chart
+    (measured: clean 0.040, noisy chart 0.50, EKF 0.039, MHE 0.040 rad^2 s)."""
+    task = {"task": PerlinBox(period=10.0)}
+    kw = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
+    clean = run_episode(MPC(SSMPlanningModel(pendulum), **kw), PENDULUM, seed=0,
+                        options=task).metrics["ise"]
+    noisy = run_episode(MPC(_NoisyChart(pendulum, 1.0), **kw), PENDULUM, seed=0,
+                        options=task).metrics["ise"]
+    mpc = MPC(_NoisyChart(pendulum, 1.0), observer=observer, **kw)
+    est = run_episode(mpc, PENDULUM, seed=0, options=task).metrics["ise"]
+    assert noisy > 3 * clean
+    assert est < 0.3 * noisy and est < 1.2 * clean
+    assert mpc.stats.get("observer_restarts", 0) == 0
+
+
+def test_an_unknown_observer_is_refused():
+    model = SSMPlanningModel(load_pretrained("double_pendulum", "adiabatic", "qpr"))
+    with pytest.raises(ValueError, match="observer must be one of"):
+        MPC(model, observer="kalman")
+    with pytest.raises(ValueError, match="observer_q"):
+        MPC(model, observer="ekf", observer_q=0.0)

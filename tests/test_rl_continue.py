@@ -133,6 +133,10 @@ def test_a_continued_agent_resumes_with_its_replay_buffer(continued):
     assert model._n_updates == s["n_updates"] + 50           # no second refill
     assert len(trainer.refills) == 1 and model.replay_buffer.size() * model.n_envs == 400
     assert trainer.elapsed_s > s["elapsed"] and trainer.history[:len(s["history"])] == s["history"]
+    # a resumed run keeps its seed: the checkpoint says it, another one is refused
+    assert json.loads((run_dir / "checkpoint" / "state.json").read_text())["seed"] == 0
+    with pytest.raises(RunRefused, match="has seed 0, not 1"):
+        Trainer("pendulum", run_dir, seed=1, **kw).run(card["steps"] + 500, resume=True)
 
 
 @needs_agent

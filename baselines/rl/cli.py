@@ -31,7 +31,8 @@ def seed_spread(run_dirs: list[Path]) -> dict:
                      "eval_seeds": final["evaluation"]["seeds"], "steps": final["steps"],
                      "best_ise": min(e["ise"] for e in final["evaluations"]),
                      "plateau": plateau(final["evaluations"])["reached"],
-                     "stopped_by": final.get("stopped_by")})
+                     "stopped_by": final.get("stopped_by"),
+                     **({"seed_note": final["seed_note"]} if "seed_note" in final else {})})
     for r in runs[1:]:
         if (r["robot"], r["eval_seeds"]) != (runs[0]["robot"], runs[0]["eval_seeds"]):
             raise ValueError(f"{r['run']}: another robot or other held-out tracks than "
@@ -91,8 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="policy steps without updates that refill the replay buffer of a run "
                         "continued without one (--from-shipped); default: the agent's "
                         f"learning_starts ({SAC_DEFAULTS['learning_starts']:,} for the shipped ones)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seeds the model and the training tracks (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seeds the model and the training tracks (default: 0 for a new run; "
+                        "--resume: the run's own seed, from its checkpoint)")
     p.add_argument("--algo", choices=("sac", "ppo"), default="sac",
                    help="the algorithm of a new run (default: %(default)s)")
     p.add_argument("--n-envs", type=int, default=None,

@@ -126,7 +126,9 @@ class Trainer:
     Args:
         robot: a robot of :data:`ROBOTS` (or an alias / env id).
         run_dir: the run's folder (created).
-        seed: seeds the model, the envs (``seed + steps done + rank``) and everything random.
+        seed: seeds the model, the envs (``seed + steps done + rank``) and everything random;
+            ``None``: 0 for a new run, the checkpoint's for a resumed one (a resumed run
+            refuses another seed).
         algo: ``"SAC"`` or ``"PPO"``.
         n_envs: envs stepped in parallel; ``None``: :data:`N_ENVS` for a new run, the
             checkpoint's or the agent's when continuing one.
@@ -144,7 +146,7 @@ class Trainer:
             buffer of a run continued without one; ``None``: its ``learning_starts``.
     """
 
-    def __init__(self, robot: str, run_dir: str | Path, seed: int = 0, algo: str = "SAC",
+    def __init__(self, robot: str, run_dir: str | Path, seed: int | None = None, algo: str = "SAC",
                  n_envs: int | None = None, hyper: dict | None = None,
                  reward_scale: float | None = None, subprocess: bool | None = None,
                  eval_seeds=EVAL_SEEDS, env_kwargs: dict | None = None,
@@ -152,7 +154,8 @@ class Trainer:
         self.robot = robot_name(robot)
         self.env_id = ROBOTS[self.robot][0]
         self.run_dir = Path(run_dir)
-        self.seed, self.algo = int(seed), algo.upper()
+        self._seed_asked = seed
+        self.seed, self.algo = int(0 if seed is None else seed), algo.upper()
         if self.algo not in ("SAC", "PPO"):
             raise ValueError(f"algo must be SAC or PPO, got {algo!r}")
         self._n_envs_asked = n_envs
@@ -194,6 +197,11 @@ class Trainer:
             state = json.loads((self.ckpt / "state.json").read_text())
             start, buffered = state["steps"], (self.ckpt / "replay_buffer.pkl").exists()
             self.hyper = state.get("hyper", self.hyper)     # older checkpoints: the defaults
+            if "seed" in state:       # a resumed run keeps its seed (older checkpoints: asked)
+                if self._seed_asked not in (None, state["seed"]):
+                    raise RunRefused(f"the checkpoint's run has seed {state['seed']}, not "
+                                     f"{self._seed_asked}: resume it without --seed")
+                self.seed = int(state["seed"])
             n_envs = state.get("n_envs") or _zip_n_envs(self.ckpt / "model.zip")
             if buffered and self._n_envs_asked not in (None, n_envs):
                 raise RunRefused(f"the checkpoint's replay buffer holds {n_envs} envs, "
@@ -495,7 +503,7 @@ class Trainer:
         state = {"history": self.history, "wall_s": self.wall_s, "best_ise": self.best_ise,
                  "steps": int(model.num_timesteps), "zero_input": self.zero,
                  "elapsed_s": self.elapsed_s, "hyper": self.hyper, "n_envs": self.n_envs,
-                 "replay_refills": self.refills, "continued_from": self.continued_from}
+                 "seed": self.seed, "replay_refills": self.refills, "continued_from": self.continued_from}
         atomic_write(self.ckpt / "state.json", json.dumps(state, indent=1).encode())
 
 

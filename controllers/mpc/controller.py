@@ -120,8 +120,37 @@ class QPSettings:
     solver_opts: dict = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class EstimateSettings:
+    """How r0 is estimated at each control step.
+
+    ``observer`` "chart": r0 is the model's own estimate from the observable history (the
+    aSSM's chart r0 = V^T (y - y_s), the paper's eq. aSSM_mpc). "ekf": an extended Kalman
+    filter on the local model: the previous estimate is stepped under the applied input,
+    carried into the new local model's coordinates and corrected by the observed tip
+    alone (the freshest sample; the chart's delay vector spans 0.4 s on the long arm and
+    carries no velocity at the control rate). Process covariance ``observer_q`` I per step
+    against a unit tip covariance (r is in tip units for the SSMs: V is orthonormal);
+    the first step starts from the chart with covariance ``observer_p0`` I. "mhe": a
+    moving-horizon fit: the start of the last ``observer_window`` steps whose roll-out
+    under the applied inputs (current local model) fits the observed tips of those steps
+    best (Levenberg-Marquardt, about 3x the act() time of the chart), rolled to now; the
+    chart until the window is full. Local models with a ``carry(other, r)`` method (the
+    SSMs') map states between static points; others share one coordinate system
+    (Koopman, TPWL). Neither observer beat the chart on the arms (docs/mpc.md,
+    *Diagnosis*).
+    """
+
+    observer: str = "chart"
+    observer_q: float = 1e-2
+    observer_p0: float = 1.0
+    observer_window: int = 5
+
+
+OBSERVERS = ("chart", "ekf", "mhe")
+
 _GROUPS = {"cost": CostSettings, "scp": SCPSettings, "obstacles": ObstacleSettings,
-           "qp": QPSettings}
+           "qp": QPSettings, "estimate": EstimateSettings}
 
 
 @dataclass(frozen=True)
@@ -132,6 +161,7 @@ class MPCSettings:
     scp: SCPSettings = field(default_factory=SCPSettings)
     obstacles: ObstacleSettings = field(default_factory=ObstacleSettings)
     qp: QPSettings = field(default_factory=QPSettings)
+    estimate: EstimateSettings = field(default_factory=EstimateSettings)
 
     def replace(self, **flat) -> "MPCSettings":
         """A copy with settings given by their flat names (``horizon=5, Ru=1e-5, ...``)."""
@@ -159,6 +189,12 @@ def _check(s: MPCSettings) -> None:
         raise ValueError(f"horizon must be >= 1 control step, got {c.horizon}")
     if c.input_cost not in INPUT_COSTS:
         raise ValueError(f"input_cost must be one of {INPUT_COSTS}, got {c.input_cost!r}")
+    if s.estimate.observer not in OBSERVERS:
+        raise ValueError(f"observer must be one of {OBSERVERS}, got {s.estimate.observer!r}")
+    if not (s.estimate.observer_q > 0 and s.estimate.observer_p0 > 0):
+        raise ValueError("observer_q and observer_p0 must be > 0")
+    if int(s.estimate.observer_window) < 1:
+        raise ValueError(f"observer_window must be >= 1 step, got {s.estimate.observer_window}")
     if o.obstacle_mode not in ("hard", "soft"):
         raise ValueError(f"obstacle_mode must be 'hard' or 'soft', got {o.obstacle_mode!r}")
     if q.backend not in ("direct", "cvxpy"):
@@ -246,6 +282,8 @@ class MPC(Controller):
         self._hist: deque = deque(maxlen=int(self.model.n_history))
         self._u_prev = None            # previous optimal inputs (N, n_u), physical units
         self._first = True
+        self._estimate = None   # "ekf": (local model, r, P) of the last step; "mhe": (tips, inputs)
+        self._mhe_start = None
         self.stats = {"qp_solves": 0, "rejected": 0, "failed": 0, "obstacle_softened": 0,
                       "iters": []}
 
@@ -348,6 +386,73 @@ class MPC(Controller):
         approx = h * np.sum(np.linalg.norm(f_lin, axis=1))
         return float(err / max(J + approx, 1e-300))
 
+    def _filter(self, loc, r_chart, z_obs):
+        """The EKF's estimate of r0 in ``loc``'s coordinates (:class:`EstimateSettings`)."""
+        e = self.settings.estimate
+        d = r_chart.shape[0]
+        if self._estimate is None or not np.all(np.isfinite(z_obs)):
+            self._estimate = (loc, r_chart, e.observer_p0 * np.eye(d))
+            return r_chart
+        loc_p, r_p, P = self._estimate
+        u, h = self._u_applied, self.spec.dt
+        with np.errstate(all="ignore"):
+            r_pred = loc_p.step(r_p, u, h)
+            A = loc_p.linearise(r_pred[None], u[None]).A[0]
+            F = np.linalg.inv(np.eye(d) - h * A)         # the step's Jacobian (backward Euler)
+            carry = getattr(loc, "carry", None)
+            if carry is not None and loc is not loc_p:
+                r_pred = carry(loc_p, r_pred)
+            P = F @ P @ F.T + e.observer_q * np.eye(d)
+            lin = loc.linearise(r_pred[None], u[None])
+            H = lin.H[0]
+            S = H @ P @ H.T + np.eye(H.shape[0])
+            K = np.linalg.solve(S, H @ P).T
+            r = r_pred + K @ (z_obs - H @ r_pred - lin.g[0])
+            P = (np.eye(d) - K @ H) @ P
+        if not (np.all(np.isfinite(r)) and np.all(np.abs(r) < DATA_LIMIT)):
+            r, P = r_chart, e.observer_p0 * np.eye(d)     # the filter diverged: restart
+            self.stats["observer_restarts"] = self.stats.get("observer_restarts", 0) + 1
+        self._estimate = (loc, r, 0.5 * (P + P.T))
+        return r
+
+    def _mhe(self, loc, r_chart, z_obs):
+        """r0 from the start of the last M steps that fits their observed tips best."""
+        from scipy.optimize import least_squares
+        M = int(self.settings.estimate.observer_window)
+        if self._estimate is None:
+            self._estimate = ([], [])
+        zs, us = self._estimate
+        if len(zs):
+            us.append(self._u_applied.copy())
+        zs.append(np.asarray(z_obs, float))
+        del zs[:-M - 1], us[:-M]
+        if len(zs) < M + 1:
+            return r_chart
+        h = self.spec.dt
+        Z = np.array(zs)
+
+        def roll(r):
+            rs = [r]
+            for u in us:
+                rs.append(loc.step(rs[-1], u, h))
+            return np.array(rs)
+
+        def residual(r):
+            with np.errstate(all="ignore"):
+                rs = roll(r)
+                lin = loc.linearise(rs, np.concatenate([us[:1], us]))
+                e = (np.einsum("nij,nj->ni", lin.H, rs) + lin.g - Z).reshape(-1)
+            return np.where(np.isfinite(e), e, 1e6)
+
+        x0 = self._mhe_start
+        if x0 is None or x0.shape != r_chart.shape:
+            x0 = r_chart
+        fit = least_squares(residual, x0, method="lm", xtol=1e-10, ftol=1e-10)
+        rs = roll(fit.x)
+        self._mhe_start = rs[1]
+        r = rs[-1]
+        return r if np.all(np.isfinite(r)) and np.all(np.abs(r) < DATA_LIMIT) else r_chart
+
     def act(self, obs, info):
         spec, m, N, scp = self.spec, self.model, self.horizon, self.settings.scp
         y_obs = np.asarray(info["observable"], float)
@@ -356,6 +461,10 @@ class MPC(Controller):
         else:
             self._hist.append(y_obs)
         loc, r0 = m.localise(np.asarray(self._hist), spec)
+        if self.settings.estimate.observer == "ekf":
+            r0 = self._filter(loc, r0, spec.split(obs)[0])
+        elif self.settings.estimate.observer == "mhe":
+            r0 = self._mhe(loc, r0, spec.split(obs)[0])
         lo, hi = spec.u_low, spec.u_high
         u_s = np.asarray(loc.u_s, float)
         u_s = np.clip(u_s if np.all(np.isfinite(u_s)) else np.zeros(spec.n_u), lo, hi)

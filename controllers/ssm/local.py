@@ -76,6 +76,10 @@ class LocalSSM:
         """r = V^T (y - y_s) for delay vectors y (..., p)."""
         return np.einsum("...pd,...p->...d", self.V, np.asarray(y, float) - self.y_s)
 
+    def carry(self, other: "LocalSSM", r) -> np.ndarray:
+        """A state r of the local model ``other`` in this one's coordinates: reduce(other.lift(r))."""
+        return self.reduce(other.lift(r))
+
     def rhs(self, r, u) -> np.ndarray:
         """dr/dt = R phi_r(r) + B (u - u_s)."""
         r, u = np.asarray(r, float), np.asarray(u, float)
