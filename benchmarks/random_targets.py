@@ -3,6 +3,7 @@ training seeds: is the aSSM MPC at least as good as Koopman MPC and its own appr
 
     python benchmarks/random_targets.py --robots short_arm long_arm --seeds 101 102 103
     python benchmarks/random_targets.py --robots long_arm --entries assm-mpc --observers chart ekf mhe
+    python benchmarks/random_targets.py --robots long_arm --entries assm-mpc --assm-model M.npz
 
 Each entry is built as the leaderboard builds it (``leaderboard.entries.make_controller``:
 the closed-loop table's rows, Koopman MPC with the aSSM's tuned row and its own static
@@ -25,7 +26,9 @@ import numpy as np  # noqa: E402
 
 import assm_gym  # noqa: E402,F401
 from controllers import run_episode  # noqa: E402
+from controllers.assm_mpc import ASSMMPC  # noqa: E402
 from controllers.mpc import MPC, OBSERVERS  # noqa: E402
+from controllers.ssm import load_model  # noqa: E402
 from leaderboard.entries import make_controller  # noqa: E402
 
 ENV = {"short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0",
@@ -41,6 +44,9 @@ def main(argv=None) -> None:
     ap.add_argument("--observers", nargs="+", default=["chart"], choices=list(OBSERVERS),
                     help="state estimates of r0 to run each MPC entry with (default: chart, "
                          "the rows' own)")
+    ap.add_argument("--assm-model", default=None, metavar="PATH",
+                    help="an aSSM model file (assm-learn's) for the assm-mpc entry instead of "
+                         "the shipped one, on the same row (default: the shipped model)")
     args = ap.parse_args(argv)
     if set(args.seeds) & set(range(200, 210)):
         ap.error("seeds 200-209 are the test set")
@@ -52,6 +58,8 @@ def main(argv=None) -> None:
             ise, rej = [], []
             for seed in args.seeds:
                 c = make_controller(entry, ENV[rb])
+                if args.assm_model and entry == "assm-mpc":
+                    c = ASSMMPC(load_model(args.assm_model), c.settings)
                 if not isinstance(c, MPC) and observer != args.observers[0]:
                     break                          # no r0 to estimate: run it once
                 if isinstance(c, MPC):
