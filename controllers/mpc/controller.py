@@ -426,7 +426,7 @@ class MPC(Controller):
             us.append(self._u_applied.copy())
         zs.append(np.asarray(z_obs, float))
         del zs[:-M - 1], us[:-M]
-        if len(zs) < M + 1:
+        if len(zs) < M + 1 or not np.all(np.isfinite(zs)):
             return r_chart
         h = self.spec.dt
         Z = np.array(zs)
@@ -447,7 +447,8 @@ class MPC(Controller):
         x0 = self._mhe_start
         if x0 is None or x0.shape != r_chart.shape:
             x0 = r_chart
-        fit = least_squares(residual, x0, method="lm", xtol=1e-10, ftol=1e-10)
+        method = "lm" if Z.size >= x0.size else "trf"    # LM needs as many residuals as unknowns
+        fit = least_squares(residual, x0, method=method, xtol=1e-10, ftol=1e-10)
         rs = roll(fit.x)
         self._mhe_start = rs[1]
         r = rs[-1]
