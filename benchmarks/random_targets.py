@@ -10,8 +10,9 @@ the closed-loop table's rows, Koopman MPC with the aSSM's tuned row and its own 
 map). Per (robot, entry): the ISE [workspace units^2 s] per seed, the median and its
 ratio to the aSSM's, the SCP steps rejected. ``--observers`` runs every MPC entry once per
 state estimate of r0 (``controllers.mpc.EstimateSettings``: the chart, an EKF or a moving
-horizon fit on the observed tips), named ``entry[observer]`` but for the chart (``assm_best`` compares the rows' own, the chart). Seeds 200-209 are the test set and are
-refused. Ends with ``median_ise_<robot>_<entry>=`` and ``assm_best_<robot>=`` (1 if the
+horizon fit on the observed tips), named ``entry[observer]`` but for the chart
+(``assm_best`` compares the rows' own, the chart); ``--assm-model`` puts another model
+file on the aSSM's row. Seeds 200-209 are the test set and are refused. Ends with ``median_ise_<robot>_<entry>=`` and ``assm_best_<robot>=`` (1 if the
 aSSM's median is at most every other entry's).
 """
 from __future__ import annotations
