@@ -55,7 +55,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import numpy as np  # noqa: E402
-from scipy.optimize import least_squares  # noqa: E402
 
 import assm_gym  # noqa: E402,F401
 from assm_gym.robots import make_robot  # noqa: E402
@@ -63,7 +62,7 @@ from baselines.koopman import load_koopman  # noqa: E402
 from controllers import load_pretrained, run_episode  # noqa: E402
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
 from controllers.mpc import closed_loop  # noqa: E402
-from controllers.mpc.model import backward_euler  # noqa: E402
+from controllers.mpc.model import backward_euler, fit_start  # noqa: E402
 from controllers.ssm.probing import preset  # noqa: E402
 from controllers.ssm.validate import controlled_test_run  # noqa: E402
 
@@ -134,21 +133,8 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dic
 def _best_start_errors(loc, r0, U, zt, dt: float) -> np.ndarray:
     """Tip errors (N + 1,) of the roll-out under U (N, n_u) from the start state that fits
     the recorded tips zt (N + 1, n_w) best (least squares from r0)."""
-    def tips(r):
-        rs = [r]
-        for u in U:
-            rs.append(loc.step(rs[-1], u, dt))
-        rs = np.array(rs)
-        lin = loc.linearise(rs, np.concatenate([U[:1], U]))
-        return np.einsum("nij,nj->ni", lin.H, rs) + lin.g
-
-    def residual(r):
-        with np.errstate(all="ignore"):
-            e = (tips(r) - zt).reshape(-1)
-        return np.where(np.isfinite(e), e, 1e6)
-
-    fit = least_squares(residual, np.asarray(r0, float), method="lm", xtol=1e-12, ftol=1e-12)
-    return np.linalg.norm(residual(fit.x).reshape(zt.shape), axis=1)
+    _, z = fit_start(loc, r0, U, zt, dt, tol=1e-12)
+    return np.linalg.norm(np.where(np.isfinite(z), z - zt, 1e6), axis=1)
 
 
 def static_checks(robot, pm, targets) -> dict:

@@ -194,7 +194,7 @@ def test_where_the_envs_run_does_not_change_training(tmp_path):
 
 def test_plateau_rule_on_a_curve():
     """The card's plateau verdict: the last 20% of steps against the best before them,
-    with at least two evaluations in that last share."""
+    with at least three evaluations in that last share."""
     from baselines.rl.train import plateau
     curve = lambda ises: [{"steps": 10_000 * i, "ise": v} for i, v in enumerate(ises)]
     flat = curve([10, 5, 3, 2.0, 1.9, 1.95, 1.9, 1.9, 1.88, 1.87, 1.86, 1.9, 1.9, 1.9, 1.9,

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..base import Controller, EpisodeSpec
-from .model import PlanningModel
+from .model import PlanningModel, fit_start
 from .qp import INF, CvxpyQP, DirectQP, weight_root
 
 INPUT_COSTS = ("total", "static", "target")
@@ -417,7 +417,6 @@ class MPC(Controller):
 
     def _mhe(self, loc, r_chart, z_obs):
         """r0 from the start of the last M steps that fits their observed tips best."""
-        from scipy.optimize import least_squares
         M = int(self.settings.estimate.observer_window)
         if self._estimate is None:
             self._estimate = ([], [])
@@ -428,28 +427,11 @@ class MPC(Controller):
         del zs[:-M - 1], us[:-M]
         if len(zs) < M + 1 or not np.all(np.isfinite(zs)):
             return r_chart
-        h = self.spec.dt
-        Z = np.array(zs)
-
-        def roll(r):
-            rs = [r]
-            for u in us:
-                rs.append(loc.step(rs[-1], u, h))
-            return np.array(rs)
-
-        def residual(r):
-            with np.errstate(all="ignore"):
-                rs = roll(r)
-                lin = loc.linearise(rs, np.concatenate([us[:1], us]))
-                e = (np.einsum("nij,nj->ni", lin.H, rs) + lin.g - Z).reshape(-1)
-            return np.where(np.isfinite(e), e, 1e6)
-
+        # the last fit's second state (the previous local model's coordinates) starts it
         x0 = self._mhe_start
         if x0 is None or x0.shape != r_chart.shape:
             x0 = r_chart
-        method = "lm" if Z.size >= x0.size else "trf"    # LM needs as many residuals as unknowns
-        fit = least_squares(residual, x0, method=method, xtol=1e-10, ftol=1e-10)
-        rs = roll(fit.x)
+        rs, _ = fit_start(loc, x0, np.array(us), np.array(zs), self.spec.dt)
         self._mhe_start = rs[1]
         r = rs[-1]
         return r if np.all(np.isfinite(r)) and np.all(np.abs(r) < DATA_LIMIT) else r_chart

@@ -13,7 +13,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Linearisation", "LocalModel", "PlanningModel", "backward_euler"]
+__all__ = ["Linearisation", "LocalModel", "PlanningModel", "backward_euler", "fit_start",
+           "tips_along"]
 
 
 @dataclass
@@ -91,3 +92,32 @@ class PlanningModel(Protocol):
     def static_inputs(self, z: np.ndarray) -> np.ndarray | None:
         """The learned static inputs (N, n_u) whose static tips are the targets z (N, n_w)
         (NaN where unknown), or ``None`` if the model has no static map."""
+
+
+def tips_along(loc, r0, U, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(r (N+1, d), tips z (N+1, n_w)) of the local model ``loc`` from r0 under the inputs
+    U (N, n_u), each held over a step of h [s] (the tip by its linearisation, z = H r + g)."""
+    rs = [np.asarray(r0, float)]
+    for u in U:
+        rs.append(loc.step(rs[-1], u, h))
+    rs = np.array(rs)
+    lin = loc.linearise(rs, np.concatenate([U[:1], U]))
+    return rs, np.einsum("nij,nj->ni", lin.H, rs) + lin.g
+
+
+def fit_start(loc, r0, U, Z, h: float, tol: float = 1e-10) -> tuple[np.ndarray, np.ndarray]:
+    """The roll-out (r, tips) under U (N, n_u) from the start state whose tips fit Z
+    (N+1, n_w) best in least squares (Levenberg-Marquardt from r0 where there are as many
+    residuals as unknowns; a non-finite residual counts 1e6)."""
+    from scipy.optimize import least_squares
+
+    def residual(r):
+        with np.errstate(all="ignore"):
+            e = (tips_along(loc, r, U, h)[1] - Z).reshape(-1)
+        return np.where(np.isfinite(e), e, 1e6)
+
+    x0 = np.asarray(r0, float)
+    method = "lm" if np.size(Z) >= x0.size else "trf"
+    fit = least_squares(residual, x0, method=method, xtol=tol, ftol=tol)
+    with np.errstate(all="ignore"):
+        return tips_along(loc, fit.x, U, h)
