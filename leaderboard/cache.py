@@ -3,7 +3,9 @@
 The key of an episode hashes the entry name, the env id, the seed, the noise bound, the
 episode options (``max_steps``), the code version (the package version and every source
 file of ``assm_gym``, ``controllers``, ``baselines`` and the leaderboard's entries and
-episode runner) and the entry's model files. A rerun skips every episode whose key is
+episode runner) and the entry's model files; for an external entry also its ``source``
+(a hash of its module's files or package version, its settings and model files,
+:mod:`leaderboard.external`), so a changed gain reruns. A rerun skips every episode whose key is
 stored; an interrupted run resumes where it stopped; any code or model change reruns.
 """
 from __future__ import annotations
@@ -87,6 +89,8 @@ def episode_key(entry, env_id: str, seed: int, noise: float, options: dict) -> s
     """The cache key of one episode (a hex digest)."""
     parts = {"entry": entry.name, "env_id": env_id, "seed": seed, "noise": noise,
              "options": options, "code": code_version(), "models": model_version(entry, env_id)}
+    if getattr(entry, "source", ""):   # an external entry: its sources and settings
+        parts["source"] = entry.source
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
 

@@ -19,7 +19,7 @@ from tqdm import tqdm
 import assm_gym  # noqa: F401  (registers the env ids)
 from controllers.mpc import env_family
 
-from . import backends, reference
+from . import backends, external, manifest, reference
 from .cache import EpisodeCache, atomic_write, code_version, episode_key
 from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, QUICK_ENVS, QUICK_SEEDS,
                       RANDOM_ENVS, default_envs, generalisation_envs, robots_of)
@@ -76,6 +76,33 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--rtol", type=float, default=reference.DEFAULT_RTOL,
                    help="relative tolerance of the reproduction check "
                         f"(default: {reference.DEFAULT_RTOL:g})")
+    ext = p.add_argument_group(
+        "your own entries (docs/leaderboard.md): scored against the committed reference, "
+        "whose rows are merged in unless --rerun-reference")
+    ext.add_argument("--entry", action="append", default=[], metavar="[NAME=]PATH[@WHERE]",
+                     help="a controller of yours: PATH is pkg.module:attr or file.py:attr, a "
+                          "factory(env_id) -> Controller or a Controller subclass; NAME the row "
+                          "(default: its name); WHERE robots or env ids, comma separated "
+                          f"(default: every track of the robots it allows); repeatable")
+    ext.add_argument("--agent", action="append", default=[], metavar="[NAME=]MODEL.zip[@WHERE]",
+                     help="a stable-baselines3 model: raw (the env's own observation and action) "
+                          "or with its card MODEL.json beside it (assm-train's tracking "
+                          "features); repeatable")
+    ext.add_argument("--agent-algo", metavar="ALGO", choices=external.ALGOS,
+                     help=f"the SB3 algorithm of --agent, one of {', '.join(external.ALGOS)} "
+                          "(default: read from the zip)")
+    ext.add_argument("--model", action="append", default=[], metavar="[NAME=]MODEL.npz[@WHERE]",
+                     help="the aSSM MPC on a model file you learned (assm-learn; any variant), or "
+                          "the Koopman MPC on an assm-koopman file, with the closed-loop table's "
+                          "tuned settings; runs on the tracks of the model's robot; repeatable")
+    ext.add_argument("--rerun-reference", action="store_true",
+                     help="run the built-in entries too instead of merging the reference's rows "
+                          "(default: off)")
+    ext.add_argument("--step-time-limit", type=float, metavar="SECONDS",
+                     help="fail an episode whose act() takes longer than this (default: none)")
+    ext.add_argument("--list", action="store_true",
+                     help="list the built-in entries and installed packages' entries "
+                          f"(entry-point group {external.GROUP}) with where they run, and exit")
     p.add_argument("--update-reference", action="store_true",
                    help="also write this run's output set as the committed reference of its "
                         "mode (--quick or --full, nothing narrowed; default: off)")
@@ -157,7 +184,7 @@ def _check_pairs(parser, entries, envs) -> list[str]:
     return notes
 
 
-def _arguments(argv):
+def _arguments(argv, extra=None):
     """Parse and check every argument; fails (exit 2) before any episode runs.
 
     Returns (args, jobs, notes): ``notes`` are the lines that say what the grid left out
@@ -165,12 +192,35 @@ def _arguments(argv):
     parser = _parser()
     args = parser.parse_args(argv)
     mode = _mode(args)
+    if args.list:
+        print(_listing())
+        raise SystemExit(0)
+    installed = external.entry_points()
     if args.controllers:
-        unknown = [n for n in args.controllers if n not in ENTRIES]
+        unknown = [n for n in args.controllers if n not in ENTRIES and n not in installed]
         if unknown:
-            parser.error(f"unknown controller(s) {unknown}; valid: {list(ENTRIES)}")
+            parser.error(f"unknown controller(s) {unknown}; valid: {list(ENTRIES)}"
+                         + (f" and installed: {list(installed)}" if installed else "")
+                         + " (--list says where each runs)")
+    args.external = list(extra or [])
+    try:
+        args.external += [external.import_entry(s) for s in args.entry]
+        args.external += [external.agent_entry(s, args.agent_algo) for s in args.agent]
+        args.external += [external.model_entry(s) for s in args.model]
+        args.external += [external.import_entry(f"{n}={installed[n]}", kind="entry-point")
+                          for n in dict.fromkeys(args.controllers or []) if n in installed]
+        external.check_names(args.external)
+    except external.EntryError as exc:
+        parser.error(str(exc))
+    if args.step_time_limit is not None and not args.step_time_limit > 0:
+        parser.error(f"--step-time-limit must be > 0 seconds, got {args.step_time_limit}")
+    named = [n for n in dict.fromkeys(args.controllers or []) if n in ENTRIES]
     default = [n for n, e in ENTRIES.items() if e.quick or not args.quick]
-    entries = [ENTRIES[n] for n in dict.fromkeys(args.controllers or default)]
+    # with entries of your own: the built-in ones named (default: all) are merged from the
+    # reference, not run, unless --rerun-reference
+    builtin = [ENTRIES[n] for n in (named or ([] if args.controllers else default))]
+    args.merged = builtin if args.external and not args.rerun_reference else []
+    entries = (builtin if not args.merged else []) + args.external
     if args.envs:
         args.envs = _env_ids(parser, args.envs)
     if args.seeds and any(s < 0 for s in args.seeds):
@@ -181,6 +231,9 @@ def _arguments(argv):
         parser.error(f"--max-steps must be >= 1, got {args.max_steps}")
     if not args.rtol >= 0:
         parser.error(f"--rtol must be >= 0, got {args.rtol}")
+    if args.update_reference and args.external:
+        parser.error("--update-reference writes the built-in entries' reference; not with "
+                     "entries of your own (--entry, --agent, --model, installed ones)")
     if args.update_reference:
         narrowed = [o for o, v in (("--envs", args.envs), ("--controllers", args.controllers),
                                    ("--seeds", args.seeds), ("--max-steps", args.max_steps),
@@ -201,7 +254,8 @@ def _arguments(argv):
             parser.error(f"cannot reach the Dask scheduler {args.scheduler!r}: {exc}")
     elif args.scheduler:
         parser.error("--scheduler is for --backend dask")
-    notes = _check_pairs(parser, entries, args.envs) if args.controllers and args.envs else []
+    notes = _check_pairs(parser, entries, args.envs) if (args.controllers or args.external) \
+        and args.envs else []
     args.out = args.out or OUTPUT / mode
     _check_out(parser, args.out)
     _check_writable(parser, args.cache, "cache")
@@ -209,7 +263,7 @@ def _arguments(argv):
         _check_writable(parser, reference.folder_for(mode).parent, "reference")
     jobs, plan = [], _plan(args, entries)
     for envs, seeds in plan:
-        jobs += build_jobs(entries, envs, seeds, args.noise, args.max_steps)
+        jobs += build_jobs(entries, envs, seeds, args.noise, args.max_steps, args.step_time_limit)
     jobs = list(dict.fromkeys(jobs))
     if not jobs:
         envs = [e.split("/")[-1] for part, _ in plan for e in part]
@@ -235,8 +289,8 @@ def _arguments(argv):
 def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=None,
              retry_failed=False) -> list[dict]:
     """Every job's record, from the cache or run (and stored as soon as it finishes)."""
-    keyed = [replace(j, key=episode_key(j.entry, j.env_id, j.seed, j.noise_bound,
-                                        {"max_steps": j.max_steps})) for j in jobs]
+    keyed = [replace(j, key=episode_key(j.entry, j.env_id, j.seed, j.noise_bound, j.options))
+             for j in jobs]
     records: dict[str, dict] = {}
     for job in keyed:
         record = cache.get(job)
@@ -259,21 +313,41 @@ def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=Non
     return [records[j.key] for j in keyed]
 
 
-def _header(args, jobs, notes, argv) -> str:
+def _listing() -> str:
+    """``--list``: every built-in and installed entry, where it runs, what it is."""
+    lines = ["built-in entries (leaderboard/entries.py):"]
+    lines += ["  " + external.describe(e) for e in ENTRIES.values()]
+    found = external.entry_points()
+    lines.append(f"installed entries (entry-point group {external.GROUP}):"
+                 + ("" if found else " none"))
+    for name in found:
+        try:
+            lines.append("  " + external.describe(external.installed_entries([name])[name]))
+        except external.EntryError as exc:
+            lines.append(f"  {name:24s} cannot be entered: {exc}")
+    lines.append("run one with --controllers NAME; your own with --entry, --agent or --model")
+    return "\n".join(lines)
+
+
+def _header(args, jobs, notes, argv, merged_from=None) -> str:
     seeds = sorted({j.seed for j in jobs})
     lines = [f"Grid ({_mode(args)}): {len(jobs)} episodes, seeds {seeds}, noise "
              f"{sorted({j.noise for j in jobs})}"
              + (f", truncated at {jobs[0].max_steps} steps" if jobs[0].max_steps else "")
              + f"; code version `{code_version()}`. Command: `assm-leaderboard "
              + " ".join(str(a) for a in (argv if argv is not None else sys.argv[1:])) + "`."]
+    if merged_from is not None:
+        lines.append(manifest.merged_note(merged_from, [e.name for e in args.external]))
     for note in notes:
         text = note.removeprefix("note: ").rstrip(".")
         lines.append(text[:1].upper() + text[1:] + ".")
     return "\n\n".join(lines)
 
 
-def main(argv=None) -> int:
-    args, jobs, notes = _arguments(argv)
+def main(argv=None, extra=None) -> int:
+    """``assm-leaderboard``; ``extra``: entries of Python objects (the Python API,
+    :func:`leaderboard.api.evaluate`) added to those of ``--entry``/``--agent``/``--model``."""
+    args, jobs, notes = _arguments(argv, extra)
     cache = EpisodeCache(args.cache)
     try:
         records = run_grid(jobs, cache, args.backend, args.n_jobs, args.scheduler, args.retry_failed)
@@ -282,9 +356,18 @@ def main(argv=None) -> int:
               "command to resume", file=sys.stderr)
         return 130
     mode = _mode(args)
-    files = build_outputs(records, _header(args, jobs, notes, argv))
-    rows = reference.read_rows(files["episodes.csv"])
-    verdict = reference.compare(rows, reference.folder_for(mode), args.rtol, code_version())
+    folder = reference.folder_for(mode)
+    merged_from = None
+    if args.merged:
+        merged_from = folder
+        for r in records:
+            r["row"][manifest.SOURCE] = manifest.THIS_RUN
+        records = records + manifest.reference_records(folder, jobs, args.merged)
+    files = build_outputs(records, _header(args, jobs, notes, argv, merged_from))
+    rows = [r for r in reference.read_rows(files["episodes.csv"])
+            if r.get(manifest.SOURCE, manifest.THIS_RUN) == manifest.THIS_RUN]
+    verdict = reference.compare(rows, folder, args.rtol, code_version())
+    files["manifest.json"] = manifest.build(args, jobs, argv, folder)
     written = write_folder(args.out, {**files, "reproduction.txt": (verdict.text + "\n").encode()})
     print(files[MARKER].decode())
     for r in records:
@@ -294,7 +377,6 @@ def main(argv=None) -> int:
                   f"{row['noise']}: {row['status']} ({row['error']})", file=sys.stderr)
     print(f"wrote {len(written)} files in {args.out}", file=sys.stderr)
     if args.update_reference:
-        folder = reference.folder_for(mode)
         write_folder(folder, files)
         print(f"updated the reference {folder} with this run's {len(files)} files (commit it); "
               "the check below compares with the reference this run replaced", file=sys.stderr)

@@ -4,7 +4,8 @@ the generalisation grid.
 An :class:`Entry` is one competitor: a name, a factory ``factory(env_id) -> Controller``
 (called inside the worker, so the controller itself need not pickle), the env ids it
 runs on, whether it reads the simulator, its training budget and a family label.
-Adding a competitor is one line in :data:`ENTRIES`.
+Adding a built-in competitor is one line in :data:`ENTRIES`; your own controller, agent
+or model joins from outside the package (:mod:`leaderboard.external`, docs/leaderboard.md).
 
 The generalisation grid runs every entry on its robots' random-target envs
 (``*-Random-v0``, :data:`RANDOM_ENVS`) over :data:`GENERALISATION_SEEDS`: an entry runs
@@ -61,6 +62,12 @@ class Entry:
         models: ``models(env_id) -> paths`` of the files it loads, hashed into the cache
             key; ``None`` hashes every shipped model file.
         quick: whether ``--quick`` runs it (False for an entry too slow for minutes).
+        source: for an external entry (:mod:`leaderboard.external`), a hash of what decides
+            its results (its source files or package version, its settings, its model
+            files), part of the cache key; "" for the built-in entries, whose code the
+            code version covers.
+        origin: where an external entry comes from (import path, zip or model file).
+        kind: "" (built-in), "entry", "entry-point", "python", "agent" or "model".
     """
 
     name: str
@@ -71,6 +78,9 @@ class Entry:
     family: str = "baseline"
     models: Callable[[str], list[Path]] | None = None
     quick: bool = True
+    source: str = ""
+    origin: str = ""
+    kind: str = ""
 
     def runs_on(self, env_id: str) -> bool:
         """Whether the entry runs on ``env_id``: one of its tracks or one of its robots'

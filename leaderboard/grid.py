@@ -2,9 +2,10 @@
 
 :func:`run_job` runs in a worker (a joblib process or a Dask worker) and returns a
 plain, picklable record: the ``row`` of ``episodes.csv`` and the arrays the plots need.
-A controller that raises (a NaN action raises in the env), or whose ``privileged`` flag
-disagrees with its entry's, gives a row with status ``error`` and the exception; a
-simulation that blows up gives status ``diverged``.
+A factory that raises or returns no :class:`~controllers.Controller`, a controller that
+raises, returns a wrong shape or NaN (the env raises), takes longer than the step time
+limit, or whose ``privileged`` flag disagrees with its entry's, gives a row with status
+``failed`` and the message; a simulation that blows up gives status ``diverged``.
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from assm_gym.envs.registry import ENVS
 from assm_gym.tasks import make_task
-from controllers import run_episode
+from controllers import Controller, run_episode
 
 from .entries import NOISE, Entry
 
@@ -27,7 +28,8 @@ NOISE_LEVELS = ("none", "paper")
 class Job:
     """One episode to run. ``noise`` is the label, ``noise_bound`` the env's
     ``feedback_noise`` [workspace units]; ``max_steps`` truncates the episode (None: the
-    task's duration)."""
+    task's duration); ``step_limit_s`` fails the episode where one ``act()`` takes longer
+    [s] (None: no limit)."""
 
     entry: Entry
     env_id: str
@@ -35,7 +37,16 @@ class Job:
     noise: str
     noise_bound: float
     max_steps: int | None = None
+    step_limit_s: float | None = None
     key: str = field(default="", compare=False)
+
+    @property
+    def options(self) -> dict:
+        """The episode options of the cache key (the step limit only where set)."""
+        out = {"max_steps": self.max_steps}
+        if self.step_limit_s is not None:
+            out["step_limit_s"] = self.step_limit_s
+        return out
 
     @property
     def label(self) -> str:
@@ -63,7 +74,8 @@ def dropped_seeds(envs, seeds, noise_levels=NOISE_LEVELS) -> dict[str, list[int]
     return {e: d for e, d in out.items() if d}
 
 
-def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None) -> list[Job]:
+def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None,
+               step_limit_s=None) -> list[Job]:
     """Every (entry, env, seed, noise) with the entry running on the env
     (:meth:`Entry.runs_on`); the paper's noise only where :data:`NOISE` has a bound for
     the env; a noise-free fixed track runs its first seed only (:func:`seeds_run`;
@@ -77,7 +89,7 @@ def build_jobs(entries, envs, seeds, noise_levels=NOISE_LEVELS, max_steps=None) 
                 if noise == "paper" and env_id not in NOISE:
                     continue
                 bound = NOISE[env_id] if noise == "paper" else 0.0
-                jobs += [Job(entry, env_id, s, noise, bound, max_steps)
+                jobs += [Job(entry, env_id, s, noise, bound, max_steps, step_limit_s)
                          for s in seeds_run(env_id, noise, seeds)]
     return jobs
 
@@ -90,6 +102,55 @@ def _base_row(job: Job) -> dict:
             "status": "ok", "error": ""}
 
 
+class StepTimeout(RuntimeError):
+    """One ``act()`` took longer than the step time limit."""
+
+
+class _TimeLimited(Controller):
+    """A controller whose every ``act()`` must return within ``limit`` seconds: a hung one
+    is interrupted by a timer signal (where the episode runs in a main thread), a slow
+    one fails the episode when it returns."""
+
+    def __init__(self, inner: Controller, limit: float) -> None:
+        self.inner, self.limit = inner, float(limit)
+        self.name, self.privileged = inner.name, inner.privileged
+        self.robots = getattr(inner, "robots", None)
+        self._step = 0
+
+    def reset(self, spec) -> None:
+        self._step = 0
+        self.inner.reset(spec)
+        self.spec = spec
+
+    def _raise(self, *_):
+        raise StepTimeout(f"act() at step {self._step} ran past the step time limit "
+                          f"{self.limit:g} s")
+
+    def act(self, obs, info):
+        import signal
+        import threading
+        timer = (hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread())
+        if timer:
+            old = signal.signal(signal.SIGALRM, self._raise)
+            signal.setitimer(signal.ITIMER_REAL, 2 * self.limit + 0.05)
+        start = time.perf_counter()
+        try:
+            u = self.inner.act(obs, info)
+        finally:
+            if timer:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, old)
+        took = time.perf_counter() - start
+        if took > self.limit:
+            raise StepTimeout(f"act() at step {self._step} took {took:.3g} s, over the step "
+                              f"time limit {self.limit:g} s")
+        self._step += 1
+        return u
+
+    def diagnostics(self) -> dict:
+        return self.inner.diagnostics()
+
+
 def run_job(job: Job) -> dict:
     """Run one episode through the harness; never raises for a controller's failure."""
     row = _base_row(job)
@@ -99,12 +160,17 @@ def run_job(job: Job) -> dict:
         env_kwargs["max_episode_steps"] = job.max_steps
     try:
         controller = job.entry.factory(job.env_id)
+        if not isinstance(controller, Controller):
+            raise TypeError(f"the factory of {job.entry.name} returned a "
+                            f"{type(controller).__name__}, not a controllers.Controller")
+        if job.step_limit_s is not None:
+            controller = _TimeLimited(controller, job.step_limit_s)
         if bool(controller.privileged) != job.entry.privileged:
             raise ValueError(f"the entry says privileged={job.entry.privileged} but the "
                              f"controller has privileged={controller.privileged}")
         result = run_episode(controller, job.env_id, seed=job.seed, env_kwargs=env_kwargs)
     except Exception as exc:  # the grid completes; the row says what went wrong
-        row.update(status="error", error=f"{type(exc).__name__}: {exc}"[:500],
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}"[:500],
                    wall_s=time.perf_counter() - start)
         return {"row": row, "task": None, "tube_radius": None, "t": None, "tips": None,
                 "targets": None}
@@ -115,6 +181,6 @@ def run_job(job: Job) -> dict:
     if result.diverged:
         row.update(status="diverged", error="the simulation diverged")
     elif not math.isfinite(row["ise"]):
-        row.update(status="error", error=f"non-finite ISE {row['ise']}")
+        row.update(status="failed", error=f"non-finite ISE {row['ise']}")
     return {"row": row, "task": result.task, "tube_radius": result.task.tube_radius + job.noise_bound,
             "t": result.t, "tips": result.tips, "targets": result.targets}

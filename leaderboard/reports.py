@@ -25,12 +25,21 @@ EPISODE_COLUMNS = [
     "max_violation", "tube_fraction", "sync_tube_fraction", "solve_ms_median", "solve_ms_mean",
     "solve_ms_p95", "n_clipped", "diverged", "completed", "steps", "max_steps", "privileged",
     "training_budget", "wall_s"]
+# where a run scores its own entries against the committed reference: each row's origin
+SOURCE = "source"
+REFERENCE_ROW, THIS_RUN = "reference", "this run"
 # aggregated over seeds (median, q25, q75) where present
 METRICS = ["ise", "relative_ise", "relative_ise_zero", "normalised_ise", "rmse",
            "violation_ratio", "max_violation", "tube_fraction", "sync_tube_fraction",
            "solve_ms_median", "solve_ms_mean", "solve_ms_p95", "n_clipped", "completed"]
 CELL = ["env_id", "noise", "noise_bound", "controller", "family", "privileged",
         "training_budget", "n_seeds", "n_ok", "seeds", "errors"]
+# the two tube fractions, one line each under every track table
+TUBE_DEFINITIONS = (
+    "Path tube: share of samples whose tip is within the tube radius of the nearest point "
+    "of the whole track (the paper's; a tip at rest on the track scores 1).",
+    "Time tube: share of samples whose tip is within the tube radius of the current target "
+    "Gamma(t) (doing nothing cannot score well).")
 
 
 def _cell(row) -> tuple:
@@ -72,6 +81,7 @@ def aggregate(rows: list[dict]) -> list[dict]:
                 "controller": name, "family": rs[0]["family"], "privileged": rs[0]["privileged"],
                 "training_budget": rs[0]["training_budget"], "n_seeds": len(rs), "n_ok": len(ok),
                 "seeds": " ".join(str(x) for x in sorted({int(r["seed"]) for r in rs})),
+                **({SOURCE: rs[0][SOURCE]} if SOURCE in rs[0] else {}),
                 "errors": "; ".join(sorted({r["error"] for r in rs if r["error"]}))[:300]}
         for m in metrics:
             v = np.array([r.get(m, math.nan) for r in ok], dtype=float)
@@ -116,12 +126,14 @@ def _csv_value(v):
 
 
 def episode_columns(rows: list[dict]) -> list[str]:
-    return EPISODE_COLUMNS + extra_metrics(rows)
+    mixed = [SOURCE] if any(SOURCE in r for r in rows) else []
+    return EPISODE_COLUMNS[:2] + mixed + EPISODE_COLUMNS[2:] + extra_metrics(rows)
 
 
 def cell_columns(cells: list[dict]) -> list[str]:
-    metric_cols = [k for k in (cells[0] if cells else {}) if k not in CELL]
-    return CELL + metric_cols
+    mixed = [SOURCE] if any(SOURCE in c for c in cells) else []
+    metric_cols = [k for k in (cells[0] if cells else {}) if k not in CELL and k != SOURCE]
+    return CELL[:5] + mixed + CELL[5:] + metric_cols
 
 
 def _num(v: float) -> str:
@@ -146,9 +158,9 @@ PREAMBLE = ("Per track: median over seeds [interquartile range] of the finished 
             "(`assm-mpc`, the paper's convention) and against zero input, episode by "
             "episode (same seed and noise); solve time of one `act()` in ms (median / 95th "
             "percentile per episode); violations: share of samples inside an obstacle and "
-            "deepest penetration; tube: share of samples within the operational tolerance "
-            "tube (widened by the noise bound); ok: finished episodes of those run. "
-            "Privileged controllers read the simulator.")
+            "deepest penetration; path tube and time tube: the two tube fractions defined "
+            "under each table (the tube widened by the noise bound); ok: finished episodes of "
+            "those run. Privileged controllers read the simulator.")
 GENERALISATION = ("Every entry on the test seeds of each robot's random-target env (a new "
                   "track per seed, none of them a track any setting was tuned or any agent "
                   "trained or selected on): median [interquartile range] over the seeds of "
@@ -170,23 +182,28 @@ def _failures(cs) -> list[str]:
 
 def _track_tables(env_id: str, cells: list[dict], u: str) -> list[str]:
     out = []
+    mixed = any(SOURCE in c for c in cells)
     for noise in dict.fromkeys(c["noise"] for c in cells if c["env_id"] == env_id):
         cs = [c for c in cells if c["env_id"] == env_id and c["noise"] == noise]
         bound = cs[0]["noise_bound"]
         out += ["Feedback noise: " + ("none" if noise == "none" else
                                       f"bounded Gaussian, bound {bound:g} {u} (the paper's)"), ""]
-        out += ["| # | controller | ISE [" + UNITS.get(u, u + "² s") + "] | rel. aSSM | "
-                "rel. zero | violation ratio | max violation [" + u + "] | tube fraction | "
-                "solve ms median | solve ms p95 | privileged | training budget | ok |",
-                "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        out += ["| # | controller | " + ("row | " if mixed else "") + "ISE ["
+                + UNITS.get(u, u + "² s") + "] | rel. aSSM | "
+                "rel. zero | violation ratio | max violation [" + u + "] | path tube | "
+                "time tube | solve ms median | solve ms p95 | privileged | training budget | ok |",
+                "|---|---|" + ("---|" if mixed else "") + "---|---|---|---|---|---|---|---|---|---|---|---|"]
         for rank, c in enumerate(cs, 1):
             out.append("| " + " | ".join([
-                str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _spread(c, "ise"),
+                str(rank) if c["n_ok"] else "-", f"`{c['controller']}`"]
+                + ([c.get(SOURCE, THIS_RUN)] if mixed else []) + [_spread(c, "ise"),
                 _spread(c, "relative_ise"), _spread(c, "relative_ise_zero"),
                 _spread(c, "violation_ratio"), _spread(c, "max_violation"),
-                _spread(c, "tube_fraction"), _spread(c, "solve_ms_median"),
+                _spread(c, "tube_fraction"), _spread(c, "sync_tube_fraction"),
+                _spread(c, "solve_ms_median"),
                 _spread(c, "solve_ms_p95"), "yes" if c["privileged"] else "no",
                 c["training_budget"] or "-", f"{c['n_ok']}/{c['n_seeds']}"]) + " |")
+        out += [""] + [f"{line}  " if i == 0 else line for i, line in enumerate(TUBE_DEFINITIONS)]
         out += _failures(cs)
     return out
 
@@ -205,14 +222,16 @@ def _generalisation_table(env_id: str, cells: list[dict], u: str) -> list[str]:
     seeds = max((c["seeds"] for c in cs), key=lambda x: len(x.split()))
     out = [f"### {robot}: {env_id.split('/')[-1]}, {_seed_span(seeds)}", "",
            "| # | controller | rel. aSSM | rel. zero | ISE [" + UNITS.get(u, u + "² s") + "] | "
-           "tube fraction | max violation [" + u + "] | solve ms median | privileged | ok |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+           "path tube | time tube | max violation [" + u + "] | solve ms median | privileged | ok |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for rank, c in enumerate(cs, 1):
         out.append("| " + " | ".join([
             str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _spread(c, "relative_ise"),
             _spread(c, "relative_ise_zero"), _spread(c, "ise"), _spread(c, "tube_fraction"),
+            _spread(c, "sync_tube_fraction"),
             _spread(c, "max_violation"), _spread(c, "solve_ms_median"),
             "yes" if c["privileged"] else "no", f"{c['n_ok']}/{c['n_seeds']}"]) + " |")
+    out += [""] + [f"{line}  " if i == 0 else line for i, line in enumerate(TUBE_DEFINITIONS)]
     return out + _failures(cs)
 
 
