@@ -381,7 +381,12 @@ def main(argv=None, extra=None) -> int:
         print(f"updated the reference {folder} with this run's {len(files)} files (commit it); "
               "the check below compares with the reference this run replaced", file=sys.stderr)
     print(verdict.text)
+    args.records, args.files = records, files      # for the Python API
+    _LAST[:] = [args]
     return 0
+
+
+_LAST: list = []   # the last main()'s parsed arguments, records and files (leaderboard.api)
 
 
 if __name__ == "__main__":

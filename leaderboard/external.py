@@ -461,6 +461,10 @@ def zip_algorithm(path) -> str:
     module = str(data.get("policy_class", {}).get("__module__", ""))
     m = re.match(r"(?:sb3_contrib|stable_baselines3)\.(\w+)\.", module)
     algo = m.group(1).upper() if m else ""
+    if algo == "TD3" and data.get("policy_delay") == 1 and data.get("target_policy_noise") == 0:
+        algo = "DDPG"                     # DDPG is TD3 with these two settings
+    elif algo == "COMMON":                # the on-policy ones share ActorCriticPolicy
+        algo = "PPO" if "clip_range" in data else "A2C" if "gae_lambda" in data else ""
     if algo not in ALGOS:
         raise EntryError(f"{path}: cannot tell the algorithm from its policy class "
                          f"({module or 'none'}); give --agent-algo, one of {', '.join(ALGOS)}")

@@ -172,9 +172,9 @@ def test_broken_controllers_are_failed_rows(tmp_path, counted, monkeypatch):
     out = tmp_path / "out"
     rows = {r["controller"]: r for r in _rows(out / "episodes.csv")}
     assert rows["zero-input"]["status"] == "ok" and float(rows["zero-input"]["ise"]) > 0
-    assert rows["raises"]["status"] == "error" and "RuntimeError: solver exploded" in rows["raises"]["error"]
-    assert rows["nan"]["status"] == "error" and "finite" in rows["nan"]["error"]
-    assert rows["liar"]["status"] == "error" and "privileged=True" in rows["liar"]["error"]
+    assert rows["raises"]["status"] == "failed" and "RuntimeError: solver exploded" in rows["raises"]["error"]
+    assert rows["nan"]["status"] == "failed" and "finite" in rows["nan"]["error"]
+    assert rows["liar"]["status"] == "failed" and "privileged=True" in rows["liar"]["error"]
     cells = {c["controller"]: c for c in _rows(out / "leaderboard.csv")}
     assert cells["raises"]["n_ok"] == "0" and math.isnan(float(cells["raises"]["ise_median"]))
     md = (out / "leaderboard.md").read_text()

@@ -1,0 +1,356 @@
+"""Entries from outside the package (issue 27): the documented example through
+``assm-leaderboard --quick --entry``, scored against the committed reference without
+rerunning it; the cache keyed on the entry's source; bad entries failing alone; an SB3
+agent, a learned model file and an installed entry point; the Python API; the two tube
+fractions in the tables."""
+import csv
+import json
+import shutil
+import subprocess
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from controllers import run_episode
+from leaderboard import backends, cli, external, manifest, outputs, reference
+from leaderboard.entries import ENTRIES
+
+ROOT = Path(__file__).resolve().parent.parent
+PENDULUM = "assm_gym/DoublePendulum-Track-v0"
+SHORT = ["--envs", "DoublePendulum-Track-v0", "--max-steps", "40", "--noise", "none"]
+
+
+@pytest.fixture
+def counted(monkeypatch):
+    """The episodes the local backend runs (joblib with n_jobs=1 runs in-process)."""
+    calls = []
+    real = backends.run_job
+
+    def run_job(job):
+        calls.append(job)
+        return real(job)
+
+    monkeypatch.setattr(backends, "run_job", run_job)
+    return calls
+
+
+def _io(tmp_path, out="out"):
+    return ["--out", str(tmp_path / out), "--cache", str(tmp_path / "cache")]
+
+
+def _rows(path):
+    return list(csv.DictReader(Path(path).open()))
+
+
+def _git_status():
+    try:
+        return subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"],
+                              cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def _table(md: str, env: str, noise: str = "none") -> list[list[str]]:
+    """The rows (cells as strings) of one track table of leaderboard.md."""
+    part = md.split(f"## {env}\n")[1].split("\n## ")[0]
+    part = part.split("Feedback noise: " + ("none" if noise == "none" else "bounded"))[1]
+    lines = [ln for ln in part.split("\n\n")[1].splitlines() if ln.startswith("|")]
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    return [dict(zip(head, (c.strip() for c in ln.strip("|").split("|")))) for ln in lines[2:]]
+
+
+def test_the_documented_example_runs_only_its_own_episodes_beside_the_reference(
+        tmp_path, counted, monkeypatch, capsys):
+    monkeypatch.chdir(ROOT)
+    before = _git_status()
+    argv = ["--quick", "--entry", "examples/my_pd.py:MyPD"] + _io(tmp_path)
+    assert cli.main(argv) == 0
+    assert [(j.entry.name, j.env_id) for j in counted] == [("my-pd", PENDULUM)]  # its own only
+    out = tmp_path / "out"
+    md = (out / "leaderboard.md").read_text()
+    rows = _table(md, "DoublePendulum-Track-v0")
+    by_name = {r["controller"].strip("`"): r for r in rows}
+    assert by_name["my-pd"]["row"] == "this run"
+    ref = reference.read_episodes(reference.folder_for("quick"))
+    ref_names = {r["controller"] for r in ref if r["env_id"] == PENDULUM}
+    assert ref_names <= set(by_name) and all(by_name[n]["row"] == "reference" for n in ref_names)
+    # ranked by ISE among the reference rows: the ranks are 1..n in ISE order
+    ises = [float(r["ISE [rad² s]"]) for r in rows]
+    assert ises == sorted(ises) and [int(r["#"]) for r in rows] == list(range(1, len(rows) + 1))
+    # its score is the harness's; its relative ISE uses the reference's aSSM episode
+    mine = next(r for r in _rows(out / "episodes.csv") if r["controller"] == "my-pd")
+    from leaderboard.external import import_entry
+    entry = import_entry("examples/my_pd.py:MyPD", cwd=ROOT)
+    direct = run_episode(entry.factory(PENDULUM), PENDULUM, seed=0)
+    assert float(mine["ise"]) == pytest.approx(direct.metrics["ise"], rel=1e-12)
+    assm = next(float(r["ise"]) for r in ref if r["controller"] == "assm-mpc"
+                and r["env_id"] == PENDULUM)
+    assert float(mine["relative_ise"]) == pytest.approx(float(mine["ise"]) / assm, rel=1e-12)
+    assert "Rows marked `this run` (`my-pd`)" in md
+    assert sorted(p.name for p in (out / "figures").iterdir()) == [
+        "DoublePendulum-Track-v0-pareto.png", "DoublePendulum-Track-v0-paths.png",
+        "DoublePendulum-Track-v0-relative-ise.png"]
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["entries"][0]["origin"] == "examples/my_pd.py:MyPD"
+    assert man["cells"] == [{"env_id": PENDULUM, "seed": 0, "noise": "none", "max_steps": None}]
+    assert "zero-input" in man["reference"]["merged"] and man["versions"]["assm-gym"]
+    # the reproduction check compares this run's rows only (the merged ones would agree)
+    assert "shares no episode with the reference" in (out / "reproduction.txt").read_text()
+    assert _git_status() == before
+
+
+GAIN_FILE = '''
+import numpy as np
+from controllers import Controller
+
+class P(Controller):
+    name = "my-p"
+    robots = ("double_pendulum",)
+    def act(self, obs, info):
+        tip, target, _ = self.spec.split(obs)
+        return np.clip({gain} * (target - tip), self.spec.u_low, self.spec.u_high)
+'''
+
+
+def test_a_changed_gain_reruns_and_an_unchanged_entry_is_served(tmp_path, counted, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    src = tmp_path / "my_p.py"
+    argv = ["--entry", "my_p.py:P"] + SHORT + _io(tmp_path)
+
+    def ise():
+        return float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"])
+
+    src.write_text(GAIN_FILE.format(gain=5.0))
+    assert cli.main(argv) == 0 and len(counted) == 1
+    first = ise()
+    counted.clear()
+    assert cli.main(argv) == 0 and counted == [] and ise() == first    # served from the cache
+    src.write_text(GAIN_FILE.format(gain=50.0))
+    assert cli.main(argv) == 0 and len(counted) == 1                     # the key saw the gain
+    second = ise()
+    assert second != first
+    direct = run_episode(external.import_entry("my_p.py:P").factory(PENDULUM), PENDULUM,
+                         seed=0, env_kwargs={"max_episode_steps": 40})
+    assert second == pytest.approx(direct.metrics["ise"], rel=1e-12)
+    # --rerun-reference runs the built-in entries named too
+    counted.clear()
+    assert cli.main(argv + ["--controllers", "zero-input", "--rerun-reference"]) == 0
+    assert [j.entry.name for j in counted] == ["zero-input"]
+
+
+BAD_FILE = '''
+import time
+import numpy as np
+from controllers import Controller
+
+class Good(Controller):
+    name = "good"
+    robots = ("double_pendulum",)
+    def act(self, obs, info):
+        return np.zeros(self.spec.n_u)
+
+class Raises(Good):
+    def act(self, obs, info):
+        raise RuntimeError("my solver exploded")
+
+class Shape(Good):
+    def act(self, obs, info):
+        return np.zeros(self.spec.n_u + 1)
+
+class NaN(Good):
+    def act(self, obs, info):
+        return np.full(self.spec.n_u, np.nan)
+
+class Slow(Good):
+    def act(self, obs, info):
+        time.sleep(0.05)
+        return np.zeros(self.spec.n_u)
+
+def not_a_controller(env_id):
+    return "hello"
+not_a_controller.robots = ("double_pendulum",)
+'''
+
+
+def test_bad_entries_fail_alone_with_their_message(tmp_path, counted, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad.py").write_text(BAD_FILE)
+    specs = ["good=bad.py:Good", "raises=bad.py:Raises", "shape=bad.py:Shape", "nan=bad.py:NaN",
+             "slow=bad.py:Slow", "notctrl=bad.py:not_a_controller",
+             "noimport=no_such_module_here:make@pendulum", "noattr=bad.py:Missing@pendulum"]
+    argv = sum((["--entry", s] for s in specs), []) + SHORT + ["--step-time-limit", "0.02"] \
+        + _io(tmp_path)
+    assert cli.main(argv) == 0
+    rows = {r["controller"]: r for r in _rows(tmp_path / "out" / "episodes.csv")}
+    assert set(rows) == {s.split("=")[0] for s in specs}
+    assert rows["good"]["status"] == "ok" and float(rows["good"]["ise"]) > 0
+    expected = {"raises": "RuntimeError: my solver exploded", "shape": "action must be 2 finite",
+                "nan": "action must be 2 finite", "slow": "step time limit 0.02 s",
+                "notctrl": "returned a str, not a controllers.Controller",
+                "noimport": "No module named 'no_such_module_here'",
+                "noattr": "has no 'Missing'; it defines"}
+    for name, message in expected.items():
+        assert rows[name]["status"] == "failed" and message in rows[name]["error"], rows[name]
+    md = (tmp_path / "out" / "leaderboard.md").read_text()
+    assert "`raises` failed: RuntimeError: my solver exploded" in md
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("zero-input=bad.py:Good", "entry name 'zero-input' is a built-in entry's"),
+    ("bad.py", "give MODULE:ATTR or FILE.py:ATTR"),
+    ("bad.py:Good@marsrover", "'marsrover' is neither a robot"),
+])
+def test_entry_specs_are_checked_before_any_episode(tmp_path, counted, monkeypatch, capsys,
+                                                    spec, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad.py").write_text(BAD_FILE)
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--entry", spec] + SHORT + _io(tmp_path))
+    assert exit_.value.code == 2 and message in capsys.readouterr().err and counted == []
+    with pytest.raises(SystemExit):
+        cli.main(["--entry", "a=bad.py:Good", "--entry", "a=bad.py:Slow"] + SHORT + _io(tmp_path))
+    assert "two entries named 'a'" in capsys.readouterr().err
+
+
+def test_a_ppo_agent_trained_with_plain_sb3_gets_a_row(tmp_path, counted):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    env = make_vec_env(PENDULUM, n_envs=1, seed=0)
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    model.save(tmp_path / "ppo_pendulum.zip")
+    entry = external.agent_entry(str(tmp_path / "ppo_pendulum.zip"))
+    assert entry.name == "ppo-pendulum-ppo" and entry.kind == "agent"
+    assert {e.split("/")[-1] for e in entry.envs} == {"DoublePendulum-Track-v0"}  # its spaces fit
+    assert external.zip_algorithm(tmp_path / "ppo_pendulum.zip") == "PPO"
+    shipped = ROOT / "baselines" / "agents" / "double_pendulum.zip"   # with its card
+    argv = ["--agent", f"mine={tmp_path / 'ppo_pendulum.zip'}", "--agent",
+            f"shipped-sac={shipped}"] + SHORT + _io(tmp_path)
+    assert cli.main(argv) == 0
+    rows = {r["controller"]: r for r in _rows(tmp_path / "out" / "episodes.csv")}
+    assert rows["mine"]["status"] == "ok" and rows["mine"]["training_budget"] == "user-trained"
+    assert rows["shipped-sac"]["status"] == "ok"
+    # the card agent scores what the built-in sac-rl entry scores on the same episode
+    sac = run_episode(ENTRIES["sac-rl"].factory(PENDULUM), PENDULUM, seed=0,
+                      env_kwargs={"max_episode_steps": 40})
+    assert float(rows["shipped-sac"]["ise"]) == pytest.approx(sac.metrics["ise"], rel=1e-9)
+
+
+def test_a_learned_model_file_gets_an_mpc_row(tmp_path, counted):
+    from controllers.mpc import closed_loop
+    from controllers.ssm.pretrained import pretrained_path
+    row = closed_loop("double_pendulum", "free")
+    mine = tmp_path / "my_model.npz"                 # a model file of the user's (a copy)
+    shutil.copy(pretrained_path(row.recipe, "adiabatic", row.interpolation), mine)
+    koop = tmp_path / "my_koopman.npz"
+    shutil.copy(ROOT / "baselines" / "models" / "double_pendulum_koopman.npz", koop)
+    argv = ["--model", str(mine), "--model", str(koop)] + SHORT + _io(tmp_path)
+    assert cli.main(argv) == 0
+    rows = {r["controller"]: r for r in _rows(tmp_path / "out" / "episodes.csv")}
+    assert set(rows) == {"assm-mpc-my-model", "koopman-mpc-my-koopman"}
+    kw = {"env_kwargs": {"max_episode_steps": 40}, "seed": 0}
+    for name, builtin in (("assm-mpc-my-model", "assm-mpc"), ("koopman-mpc-my-koopman",
+                                                              "koopman-mpc")):
+        ref = run_episode(ENTRIES[builtin].factory(PENDULUM), PENDULUM, **kw)
+        assert rows[name]["status"] == "ok"
+        assert float(rows[name]["ise"]) == pytest.approx(ref.metrics["ise"], rel=1e-9), name
+    man = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    files = {e["name"]: e["files"] for e in man["entries"]}
+    assert files["assm-mpc-my-model"][0]["sha256"] == external.file_sha256(mine)
+    bad = tmp_path / "not_a_model.npz"
+    bad.write_bytes(b"nope")
+    with pytest.raises(external.EntryError, match="not an assm-gym model file"):
+        external.model_entry(str(bad))
+
+
+ENTRY_POINT_MODULE = '''
+import numpy as np
+from controllers import Controller
+
+class FakePD(Controller):
+    name = "fake-pd"
+    robots = ("double_pendulum",)
+    def act(self, obs, info):
+        tip, target, _ = self.spec.split(obs)
+        return np.clip(20 * (target - tip), self.spec.u_low, self.spec.u_high)
+'''
+
+
+def test_an_installed_packages_entry_is_listed_and_runs_by_name(tmp_path, counted, monkeypatch,
+                                                                capsys):
+    site = tmp_path / "site"
+    (site / "fakepkg").mkdir(parents=True)
+    (site / "fakepkg" / "__init__.py").write_text(ENTRY_POINT_MODULE)
+    info = site / "fakepkg-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: fakepkg\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[assm_gym.entries]\nfake-pd = fakepkg:FakePD\n")
+    (info / "top_level.txt").write_text("fakepkg\n")
+    monkeypatch.syspath_prepend(str(site))
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--list"])
+    listed = capsys.readouterr().out
+    assert exit_.value.code == 0 and "fake-pd" in listed and "double_pendulum" in listed
+    assert "assm-mpc" in listed                         # the built-in ones too
+    assert cli.main(["--controllers", "fake-pd"] + SHORT + _io(tmp_path)) == 0
+    assert [j.entry.name for j in counted] == ["fake-pd"]
+    row = _rows(tmp_path / "out" / "episodes.csv")[0]
+    assert row["controller"] == "fake-pd" and row["status"] == "ok"
+    man = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert man["entries"][0]["kind"] == "entry-point" and "fakepkg==0.1" in man["entries"][0]["origin"]
+
+
+def test_the_python_api_takes_a_class_defined_in_a_notebook(tmp_path, counted):
+    import numpy as np
+    from controllers import Controller
+    from leaderboard import evaluate
+
+    class NotebookP(Controller):
+        name = "notebook-p"
+        robots = ("double_pendulum",)
+
+        def act(self, obs, info):
+            tip, target, _ = self.spec.split(obs)
+            return np.clip(30 * (target - tip), self.spec.u_low, self.spec.u_high)
+
+    board = evaluate(NotebookP, "examples/my_pd.py:MyPD", envs=["DoublePendulum-Track-v0"],
+                     max_steps=40, noise=["none"], out=tmp_path / "out", cache=tmp_path / "cache")
+    assert {r["controller"] for r in board.episodes} == {"notebook-p", "my-pd"}
+    names = [c["controller"] for c in board.table("DoublePendulum-Track-v0")]
+    assert board.rank(names[0], "DoublePendulum-Track-v0") == 1 and len(names) == 2
+    assert "## DoublePendulum-Track-v0" in board.markdown and board.out == tmp_path / "out"
+
+
+def test_the_time_tube_column_keeps_zero_input_off_the_top_on_the_arms():
+    """The quick tables drawn from the committed reference: zero input's path tube is 1
+    on both arm tracks (its tip at rest lies on the track), its time tube the lowest."""
+    folder = reference.folder_for("quick")
+    rows = reference.read_episodes(folder)
+
+    class _Job:   # the reference's own cells
+        def __init__(self, r):
+            self.env_id, self.seed, self.noise = r["env_id"], int(r["seed"]), r["noise"]
+            self.max_steps = None
+    records = manifest.reference_records(folder, [_Job(r) for r in rows], ENTRIES.values())
+    md = outputs.build_outputs(records)["leaderboard.md"].decode()
+    for env in ("ShortArm-Trifolium-v0", "LongArm-Spiral-v0"):
+        for noise in ("none", "paper"):
+            table = {r["controller"].strip("`"): r for r in _table(md, env, noise)}
+            zero = float(table.pop("zero-input")["time tube"])
+            assert float(next(iter(table.values()))["path tube"]) <= 1.0
+            assert zero < min(float(r["time tube"]) for r in table.values()), (env, noise)
+    assert md.count("Time tube: share of samples") == md.count("Feedback noise:")
+    assert "Path tube: share of samples" in md
+
+
+def test_the_header_says_whether_this_package_wrote_the_reference(tmp_path, monkeypatch):
+    (tmp_path / "leaderboard.md").write_text("code version `0.0.9+abc`.\n")
+    text = manifest.merged_note(tmp_path, ["mine"])
+    assert "differs from the one that wrote the reference" in text and "0.0.9" in text
+    monkeypatch.setattr(manifest, "code_version", lambda: "0.0.9+abc")
+    text = manifest.merged_note(tmp_path, ["mine"])
+    assert "code is the reference's" in text and "records no model hashes" in text
+    (tmp_path / "manifest.json").write_text(json.dumps({"models_hash": "other"}))
+    assert "shipped model files hash" in manifest.merged_note(tmp_path, ["mine"])
