@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="env ids, with or without the 'assm_gym/' prefix (default: the mode's)")
     p.add_argument("--controllers", nargs="+", metavar="NAME",
                    help=f"entry names (default: all of {', '.join(ENTRIES)}; --quick: the "
-                        "quick ones)")
+                        "quick ones), or installed packages' entries (--list)")
     p.add_argument("--seeds", type=int, nargs="+", metavar="S",
                    help="episode seeds, >= 0 (default: the mode's; neither mode: 0)")
     p.add_argument("--noise", nargs="+", choices=NOISE_LEVELS, default=list(NOISE_LEVELS),
@@ -72,7 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cache", type=Path, default=CACHE,
                    help="episode cache folder (default: leaderboard/output/cache of the package)")
     p.add_argument("--retry-failed", action="store_true",
-                   help="run again the stored episodes that failed (status error or diverged)")
+                   help="run again the stored episodes that failed (status failed or diverged)")
     p.add_argument("--rtol", type=float, default=reference.DEFAULT_RTOL,
                    help="relative tolerance of the reproduction check "
                         f"(default: {reference.DEFAULT_RTOL:g})")

@@ -67,16 +67,30 @@ reference: leaderboard/reference/quick/ and full/ are the committed output sets 
       assm-leaderboard --quick --n-jobs 2 --update-reference   (from the cache: seconds)
 
 cache: every finished episode is stored in --cache (default leaderboard/output/cache/,
-  shared by every mode) under a key of (entry, env id, seed, noise, --max-steps, code
-  version, model files); a rerun skips stored episodes and an interrupted run (Ctrl-C)
-  resumes. Failed episodes are stored too (status column); --retry-failed runs them again.
+  shared by every mode) under a key of (entry, env id, seed, noise, --max-steps,
+  --step-time-limit, code version, model files; for your own entries also their source
+  files or package version and settings); a rerun skips stored episodes and an
+  interrupted run (Ctrl-C) resumes. Failed episodes are stored too (status column:
+  failed or diverged, with the message); --retry-failed runs them again.
 
 kernels: before the local workers start, the numba kernels of the robots and of the aSSM
   are compiled once in the main process, which says so (a first run: tens of seconds
   each; numba caches them on disk, later runs load them).
 
-entries (leaderboard/entries.py):
+entries (leaderboard/entries.py; --list says where each runs):
 {textwrap.fill(', '.join(ENTRIES), 86, initial_indent="  ", subsequent_indent="  ")}
+
+your own entries (docs/leaderboard.md): --entry, --agent and --model add rows; a run
+  with them runs only them, on the reference's cells of its mode, and merges in the
+  reference's rows of the built-in entries (marked "reference" / "this run"; the header
+  says whether this package wrote the reference); --rerun-reference runs everything.
+  Installed packages add entries by the entry-point group assm_gym.entries. An entry
+  whose import fails, whose factory returns no Controller, or whose controller raises,
+  returns a wrong shape or NaN, or passes --step-time-limit gets status failed on its
+  own cells; the others are kept. Each run writes manifest.json (versions, command,
+  entries, model file hashes, cells).
+      assm-leaderboard --quick --entry examples/my_pd.py:MyPD
+      assm-leaderboard --quick --agent ppo.zip --model mine=models/trunk_5d_adiabatic_qpr.npz
 """
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from .data import load_dataset
 from .fileio import SSMFileError
 from .fitting import StaticSettings, fit_static
-from .models import make_model
+from .models import VARIANTS, make_model
 
 # Per-robot learning defaults (docs/methods.md, "Learning"): d, n_w, n_r, delay copies p, truncation, grid.
 LEARN_PRESETS: dict[str, dict] = {
@@ -75,7 +75,8 @@ def learn(data, variants=("adiabatic", "first", "zeroth"), interpolations=("qpr"
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="assm-learn", description="Learn aSSM-reduced models "
-                                 "(aSSM, first- and zeroth-order) from a probing data file.")
+                                 "(aSSM, first- and zeroth-order) from a probing data file. The numeric "
+                                 "settings left unset take the preset's values.")
     ap.add_argument("data", help="data-set file written by assm-probe")
     ap.add_argument("-o", "--out", default="models", help="output folder (default models/)")
     ap.add_argument("--name", help="file name prefix (default: the robot name)")
@@ -97,14 +98,33 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--forcing", choices=["taylor", "interpolated"], help="static forcing "
                     "between static points: Taylor-corrected (default) or u_s interpolated")
     ap.add_argument("--variants", default="adiabatic,first,zeroth",
-                    help="comma list of adiabatic, first, zeroth")
-    ap.add_argument("--interp", default="qpr,midw", help="comma list of qpr, midw, rbf")
+                    help=f"comma list of {', '.join(VARIANTS)} (default: adiabatic,first,zeroth)")
+    ap.add_argument("--interp", default="qpr,midw",
+                    help=f"comma list of {', '.join(INTERPOLATIONS)} (default: qpr,midw)")
     return ap
+
+
+INTERPOLATIONS = ("qpr", "midw", "rbf")
+
+
+def _choices(ap, option: str, text: str, valid) -> list[str]:
+    """The comma list ``text`` of ``option``, each one of ``valid`` (else exit 2 at once)."""
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in items if x not in valid]
+    if bad or not items:
+        ap.error(f"{option} {text!r}: {', '.join(map(repr, bad)) or 'nothing'} not valid; "
+                 f"valid: {', '.join(valid)} (comma separated)")
+    return items
 
 
 def main(argv=None) -> int:
     """Entry point of ``assm-learn``."""
-    a = build_parser().parse_args(argv)
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    variants = _choices(ap, "--variants", a.variants, VARIANTS)   # before any fitting
+    interps = _choices(ap, "--interp", a.interp, INTERPOLATIONS)
+    if a.preset is not None and a.preset not in LEARN_PRESETS:
+        ap.error(f"--preset {a.preset!r}: unknown; valid: {', '.join(LEARN_PRESETS)}")
     try:
         data = load_dataset(a.data)
     except SSMFileError as e:
@@ -114,8 +134,7 @@ def main(argv=None) -> int:
                                            "t_max", "fd_order", "ridge", "alignment", "grid",
                                            "qpr_grid", "forcing")}
     t0 = time.perf_counter()
-    models = learn(data, [v.strip() for v in a.variants.split(",") if v.strip()],
-                   [i.strip() for i in a.interp.split(",") if i.strip()], a.preset, **settings)
+    models = learn(data, variants, interps, a.preset, **settings)
     fit_s = time.perf_counter() - t0
     fits = models.pop("_fits")
     out = Path(a.out)

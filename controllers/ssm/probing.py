@@ -295,14 +295,45 @@ def _kv(s: str):
         return k, v
 
 
+_OPTIONS = ("n_static", "n_decays", "n_test", "t_decay", "t_push", "push", "t_ctrl", "delta",
+            "knot_dt", "t_large", "grid", "delta_large")
+
+
+def _epilog() -> str:
+    """The probing parameters' defaults per robot (:data:`PRESETS`; others: GENERIC)."""
+    import textwrap
+    lines = ["defaults of the probing parameters, per robot (PRESETS; another robot: GENERIC):"]
+    for name, p in list(PRESETS.items()) + [("GENERIC", GENERIC)]:
+        vals = ", ".join(f"{k.replace('_', '-')}={p[k]:g}" if isinstance(p[k], float) else
+                         f"{k.replace('_', '-')}={p[k]}" for k in _OPTIONS if k in p)
+        lines.append(textwrap.fill(vals, 86, initial_indent=f"  {name}: ",
+                                   subsequent_indent="    "))
+    return "\n".join(lines)
+
+
+def _robot_name(text: str) -> str:
+    from assm_gym.robots import ROBOTS
+    name = {"pendulum": "double_pendulum"}.get(text.replace("-", "_"), text.replace("-", "_"))
+    if name not in ROBOTS:
+        raise argparse.ArgumentTypeError(f"unknown robot {text!r}; valid: {', '.join(ROBOTS)}")
+    return name
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from assm_gym.robots import ROBOTS
     ap = argparse.ArgumentParser(
         prog="assm-probe", description="Probe a robot (decays about static points, controlled "
-        "runs) and write one data-set file with its parameters, seed and hash.")
-    ap.add_argument("robot", help="robot name in assm_gym.robots.ROBOTS (e.g. double_pendulum)")
-    ap.add_argument("-o", "--out", help="output .npz (default data/<robot>_s<seed>.npz)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("-j", "--jobs", type=int, default=2, help="parallel episodes (joblib n_jobs)")
+        "runs) and write one data-set file with its parameters, seed and hash. The probing "
+        "parameters left unset take the robot's preset (below).", epilog=_epilog(),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("robot", type=_robot_name,
+                    help=f"the robot: {', '.join(ROBOTS)} (hyphens allowed; pendulum = "
+                         "double_pendulum)")
+    ap.add_argument("-o", "--out", help="output .npz (default data/<robot>_s<seed>.npz, "
+                                        "relative to the current folder)")
+    ap.add_argument("--seed", type=int, default=0, help="probing seed (default 0)")
+    ap.add_argument("-j", "--jobs", type=int, default=2,
+                    help="parallel episodes (joblib n_jobs; default 2)")
     ap.add_argument("--backend", default=None,
                     help="joblib backend (loky, threading, ray, dask); default loky")
     ap.add_argument("--robot-kw", action="append", default=[], metavar="KEY=VALUE",
@@ -318,9 +349,11 @@ def build_parser() -> argparse.ArgumentParser:
                            ("knot-dt", float, "knot spacing of the random deviations [s]"),
                            ("t-large", float, "length of the large-input run [s]"),
                            ("grid", int, "pendulum: static grid size per angle")]:
-        ap.add_argument(f"--{name}", type=typ, default=None, help=hlp)
+        ap.add_argument(f"--{name}", type=typ, default=None,
+                        help=hlp + " (default: the robot's preset)")
     ap.add_argument("--delta-large", default=None,
-                    help='large-input bound for B(0): a number or "auto"')
+                    help='large-input bound for B(0): a number or "auto" (default: the '
+                         "robot's preset)")
     ap.add_argument("--resume", action="store_true",
                     help="cache finished episodes in <out>.parts/ and reuse them")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
