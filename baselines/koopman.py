@@ -349,10 +349,14 @@ def main(argv=None) -> int:
                                  "controlled runs; u_s = G z_s on the static points) from a "
                                  "probing data file and write a model file.")
     ap.add_argument("data", help="probing data file (assm-probe output)")
-    ap.add_argument("-o", "--out", help="model file (default baselines/models/<robot>_koopman.npz)")
-    ap.add_argument("--fd-order", type=int, default=8, help="central-difference order for y_dot")
+    ap.add_argument("-o", "--out", help="model file (default models/<robot>_koopman.npz in the "
+                                        "current folder, untracked; the shipped ones are "
+                                        "baselines/models/<robot>_koopman.npz, which only an "
+                                        "explicit -o replaces)")
+    ap.add_argument("--fd-order", type=int, default=8,
+                    help="central-difference order for y_dot (default 8)")
     ap.add_argument("--ridge", type=float, default=1e-8,
-                    help="ridge of G, relative to trace(Z^T Z) / n_w")
+                    help="ridge of G, relative to trace(Z^T Z) / n_w (default 1e-8)")
     args = ap.parse_args(argv)
     try:
         data = load_dataset(args.data)
@@ -360,7 +364,7 @@ def main(argv=None) -> int:
     except (SSMFileError, ValueError) as e:
         print(f"assm-koopman: {e}", file=sys.stderr)
         return 2
-    out = Path(args.out or MODELS / f"{data.robot}_koopman.npz")
+    out = Path(args.out or Path("models") / f"{data.robot}_koopman.npz")
     model.info["data_file"] = Path(args.data).name
     h = model.save(out)
     i = model.info
@@ -369,7 +373,7 @@ def main(argv=None) -> int:
           f"in {i['fit_s']:.2f} s")
     print(f"relative residuals: y_dot {i['ydot_rel_residual']:.3g}, static "
           f"{i['static_rel_residual']:.3g}; max Re eig(A) {i['max_real_eig']:.3g} 1/s")
-    print(f"wrote {out} (hash {h[:12]})")
+    print(f"wrote {out} (hash {h[:12]}); score it: assm-leaderboard --quick --model {out}")
     return 0
 
 

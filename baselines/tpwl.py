@@ -555,9 +555,13 @@ def main(argv=None) -> int:
     """Entry point of ``assm-tpwl``: build the trunk's TPWL model set and write it."""
     ap = argparse.ArgumentParser(prog="assm-tpwl", description="Build the trunk's TPWL reduced "
                                  "model set (Latin-hypercube training runs, POD basis, "
-                                 "linearisation points by the 10%% roll-out error, refined "
-                                 "by the 10%% one-step error) and write it.")
-    ap.add_argument("-o", "--out", default=str(MODELS / "trunk_tpwl.npz"), help="model file")
+                                 "linearisation points by the 10% roll-out error, refined "
+                                 "by the 10% one-step error) and write it.",
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("-o", "--out", default="models/trunk_tpwl.npz",
+                    help="model file, relative to the current folder (untracked; the shipped "
+                         "one is baselines/models/trunk_tpwl.npz, which only an explicit -o "
+                         "replaces)")
     ap.add_argument("--runs", type=int, default=DEFAULTS["n_runs"], help="training runs")
     ap.add_argument("--t-run", type=float, default=DEFAULTS["t_run"], help="run length [s]")
     ap.add_argument("--u-max", type=float, default=DEFAULTS["u_max"], help="input bound [mN]")
@@ -571,7 +575,7 @@ def main(argv=None) -> int:
                     help="error denominator floor, share of the largest training norm")
     ap.add_argument("--max-refine", type=int, default=DEFAULTS["max_refine"],
                     help="refinement passes by the one-step error (0: the roll-out rule only)")
-    ap.add_argument("--seed", type=int, default=DEFAULTS["seed"])
+    ap.add_argument("--seed", type=int, default=DEFAULTS["seed"], help="seed of the training runs")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)
     try:

@@ -91,8 +91,11 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
     The harness times every ``act()`` itself and computes every metric from the logged
     true tips and targets (never from rewards). An env given by id is built with
     ``env_kwargs`` and closed afterwards. A controller whose ``robots`` do not include the
-    env's robot raises ``ValueError`` before the episode starts.
+    env's robot raises ``ValueError`` before the episode starts. A suite id may omit the
+    ``assm_gym/`` prefix (``"Trunk-Figure8-v0"``).
     """
+    if isinstance(env, str) and "/" not in env and ":" not in env and env in ENVS:
+        env = f"assm_gym/{env}"
     _check_supported(controller, env)
     own = isinstance(env, str)
     env_id = env if own else (env.spec.id if env.spec is not None else type(env.unwrapped).__name__)

@@ -213,3 +213,13 @@ def test_linear_local_model_is_consistent():
         y = y + 1e-5 * loc.rhs(y, u)
     assert np.allclose(loc.step(r, u, 0.01), y, rtol=1e-3, atol=1e-6)
     assert np.allclose(m.static_inputs(np.ones((2, 3))), np.ones((2, 3)) @ m.G.T)
+
+
+def test_command_writes_outside_the_package_by_default(tiny_data, tmp_path, monkeypatch):
+    shipped = kp.MODELS / "double_pendulum_koopman.npz"
+    before = shipped.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    assert kp.main([str(tiny_data)]) == 0
+    assert kp.KoopmanModel.load(tmp_path / "models" / "double_pendulum_koopman.npz").robot == \
+        "double_pendulum"
+    assert shipped.read_bytes() == before                # the shipped model is untouched

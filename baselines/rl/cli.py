@@ -45,12 +45,18 @@ def seed_spread(run_dirs: list[Path]) -> dict:
             "what": "best held-out ISE of each seed's run, on the same held-out tracks"}
 
 
+#: where ``--ship`` copies an agent unless ``--ship-into-package`` (untracked: runs/ is ignored)
+SHIPPED = Path("runs") / "rl" / "shipped"
+
+
 def ship(run_dir: str | Path, robot: str, which: str = "best",
-         seed_runs: list[Path] | None = None) -> Path:
-    """Copy the run's ``best`` (lowest held-out ISE) or ``final`` agent to ``baselines/agents``;
-    ``seed_runs`` (other seeds' run folders) puts the spread over seeds on its card."""
+         seed_runs: list[Path] | None = None, into: str | Path | None = None) -> Path:
+    """Copy the run's ``best`` (lowest held-out ISE) or ``final`` agent with its card to
+    ``into/ROBOT.zip`` (default :data:`SHIPPED`, outside the package;
+    ``baselines.rl.agents.AGENTS_DIR`` replaces the shipped agent); ``seed_runs`` (other
+    seeds' run folders) puts the spread over seeds on its card."""
     src = Path(run_dir) / f"{which}.zip"
-    dst = AGENTS_DIR / f"{robot_name(robot)}.zip"
+    dst = Path(into if into is not None else SHIPPED) / f"{robot_name(robot)}.zip"
     card = json.loads(src.with_suffix(".json").read_text())
     final = json.loads((Path(run_dir) / "final.json").read_text())
     card["evaluations"] = final["evaluations"]        # the whole curve, whichever is shipped
@@ -63,6 +69,15 @@ def ship(run_dir: str | Path, robot: str, which: str = "best",
     atomic_write(dst, src.read_bytes())
     atomic_write(dst.with_suffix(".json"), (json.dumps(card, indent=1) + "\n").encode())
     return dst
+
+
+def _curve(training_curve, dst: Path, folder: Path | None) -> Path:
+    """The shipped agent's training curve: beside it (``folder``) or, for the package's own
+    agent (``None``), in benchmarks/figures."""
+    card = dst.with_suffix(".json")
+    if folder is None:
+        return training_curve(card)
+    return training_curve(card, Path(folder) / f"rl_{dst.stem}_training.png")
 
 
 def _per_robot(key: str, fallback=None) -> str:
@@ -118,10 +133,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="held-out tracks per evaluation; default per robot: "
                         f"{_per_robot('eval_episodes', len(EVAL_SEEDS))}")
     p.add_argument("--ship", choices=("best", "final"), default=None,
-                   help="copy this agent of the run to baselines/agents/ROBOT.zip (+ .json) "
-                        "and plot its curve in benchmarks/figures; with --resume and no "
-                        "--steps, ship the finished run without training (default: ship "
-                        "nothing)")
+                   help=f"copy this agent of the run with its card to {SHIPPED}/ROBOT.zip "
+                        "(+ .json, + its training curve .png; outside the package: "
+                        "assm-leaderboard --agent takes it); with --resume and no --steps, "
+                        "ship the finished run without training (default: ship nothing)")
+    p.add_argument("--ship-into-package", action="store_true",
+                   help="with --ship: replace the shipped agent baselines/agents/ROBOT.zip "
+                        "and its curve in benchmarks/figures instead (changes the "
+                        "leaderboard's sac-rl entry; default: off)")
     p.add_argument("--seed-runs", nargs="+", default=None, metavar="RUN_DIR",
                    help="with --ship: run folders of other seeds, trained the same way; the "
                         "card records the spread of the best held-out ISE over all the seeds "
@@ -134,7 +153,13 @@ def main(argv=None) -> None:
     p = build_parser()
     a = p.parse_args(argv)
     signal.signal(signal.SIGTERM, signal.default_int_handler)   # `kill` stops like Ctrl-C
-    robot = robot_name(a.robot)
+    try:
+        robot = robot_name(a.robot)
+    except KeyError as exc:
+        p.error(exc.args[0])
+    if a.ship_into_package and not a.ship:
+        p.error("--ship-into-package goes with --ship")
+    into, curve_dir = (AGENTS_DIR, None) if a.ship_into_package else (SHIPPED, SHIPPED)
     run_dir = Path(a.run_dir or f"runs/rl/{robot}")
     agent = None
     if a.from_shipped:
@@ -149,8 +174,8 @@ def main(argv=None) -> None:
         p.error("--seed-runs goes with --ship")
     if a.ship and a.resume and a.steps is None:      # ship a finished run as it is
         from .plots import training_curve
-        dst = ship(run_dir, robot, a.ship, a.seed_runs)
-        print(f"shipped={dst}\ncurve={training_curve(dst.with_suffix('.json'))}")
+        dst = ship(run_dir, robot, a.ship, a.seed_runs, into)
+        print(f"shipped={dst}\ncurve={_curve(training_curve, dst, curve_dir)}")
         return
     steps = a.steps or PRESETS[robot]["steps"]
     n_eval = a.eval_episodes or PRESETS[robot].get("eval_episodes", len(EVAL_SEEDS))
@@ -172,8 +197,8 @@ def main(argv=None) -> None:
              f"plateau={plateau(trainer.history)['reached']}"]
     if a.ship:
         from .plots import training_curve
-        dst = ship(run_dir, robot, a.ship, a.seed_runs)
-        lines += [f"shipped={dst}", f"curve={training_curve(dst.with_suffix('.json'))}"]
+        dst = ship(run_dir, robot, a.ship, a.seed_runs, into)
+        lines += [f"shipped={dst}", f"curve={_curve(training_curve, dst, curve_dir)}"]
     print("\n".join(lines + [f"wall_s={time.perf_counter() - t_start:.0f}"]))
 
 

@@ -25,10 +25,14 @@ _ALIASES = {"pendulum": "double_pendulum", "doublependulum": "double_pendulum",
 
 def robot_name(name: str) -> str:
     """A robot of :data:`ROBOTS` from its name, an alias or an env id (``Trunk-Figure8-v0``)."""
-    key = name.split("/")[-1].split("-")[0].lower()
+    whole = name.split("/")[-1].lower().replace("-", "_").replace(" ", "_")
+    if _ALIASES.get(whole, whole) in ROBOTS:          # short_arm, short-arm, pendulum
+        return _ALIASES.get(whole, whole)
+    key = name.split("/")[-1].split("-")[0].lower()   # an env id: ShortArm-Trifolium-v0
     key = _ALIASES.get(key, key)
     if key not in ROBOTS:
-        raise KeyError(f"no RL agent for {name!r}; robots: {sorted(ROBOTS)}")
+        raise KeyError(f"no RL agent for {name!r}; robots: {', '.join(sorted(ROBOTS))} "
+                       "(hyphens allowed, pendulum = double_pendulum, or an env id)")
     return key
 
 

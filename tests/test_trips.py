@@ -1,0 +1,83 @@
+"""The newcomer's trips of issue 27: arguments checked before any work with the valid
+choices listed, robot names with hyphens, defaults in --help, no command writing into
+the package's shipped files by default, ids without the ``assm_gym/`` prefix."""
+import json
+import time
+
+import pytest
+
+from baselines.rl import cli as rl_cli
+from baselines.rl.agents import AGENTS_DIR
+from baselines.rl.envs import robot_name
+from controllers import ZeroInput, run_episode
+from controllers.ssm import learning, probing
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--variants", "adiabatc"], "'adiabatc' not valid; valid: adiabatic, first, zeroth"),
+    (["--interp", "qpx"], "'qpx' not valid; valid: qpr, midw, rbf"),
+    (["--preset", "trunc"], "--preset 'trunc': unknown; valid: double_pendulum, trunk"),
+])
+def test_assm_learn_checks_its_lists_before_reading_or_fitting(argv, message, capsys):
+    start = time.perf_counter()
+    with pytest.raises(SystemExit) as exit_:
+        learning.main(["no-such-file.npz"] + argv)     # the data file is not even read
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert time.perf_counter() - start < 1.0
+
+
+def test_help_texts_show_defaults_and_robots(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "250")              # no line breaks inside the phrases
+    for main, words in ((learning.main, ["(default: adiabatic,first,zeroth)", "(default: qpr,midw)"]),
+                        (probing.main, ["double_pendulum, trunk, short_arm, long_arm",
+                                        "trunk: n-static=25", "(default 2)"])):
+        with pytest.raises(SystemExit):
+            main(["--help"])
+        text = capsys.readouterr().out
+        for w in words:
+            assert w in text, w
+    from baselines import tpwl
+    with pytest.raises(SystemExit):
+        tpwl.main(["--help"])
+    text = capsys.readouterr().out
+    assert "10% roll-out" in text and "%%" not in text and "(default: 5)" in text
+
+
+@pytest.mark.parametrize("name, robot", [("short-arm", "short_arm"), ("short_arm", "short_arm"),
+                                         ("long-arm", "long_arm"), ("pendulum", "double_pendulum"),
+                                         ("ShortArm-Trifolium-v0", "short_arm")])
+def test_robot_names_take_hyphens(name, robot):
+    assert robot_name(name) == robot
+    if not name.endswith("-v0"):                      # assm-probe takes robot names
+        assert probing._robot_name(name) == robot
+
+
+def test_assm_train_says_which_robots_instead_of_a_traceback(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        rl_cli.main(["marsrover"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "robots: double_pendulum, long_arm, short_arm, trunk" in err
+
+
+def test_ship_copies_outside_the_package_by_default(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best.zip").write_bytes(b"zip")
+    (run / "best.json").write_text(json.dumps({"robot": "double_pendulum"}))
+    evals = [{"steps": 1000 * i, "ise": 1.0 / i} for i in range(1, 6)]
+    (run / "final.json").write_text(json.dumps({"evaluations": evals, "steps": 5000,
+                                                "wall_s": 1.0}))
+    monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in AGENTS_DIR.iterdir())
+    dst = rl_cli.ship(run, "pendulum")
+    assert dst == rl_cli.SHIPPED / "double_pendulum.zip" and (tmp_path / dst).read_bytes() == b"zip"
+    assert json.loads((tmp_path / dst).with_suffix(".json").read_text())["shipped"] == "best"
+    assert sorted(p.name for p in AGENTS_DIR.iterdir()) == before
+    with pytest.raises(SystemExit):
+        rl_cli.main(["pendulum", "--ship-into-package"])      # goes with --ship
+
+
+def test_run_episode_takes_an_id_without_the_prefix():
+    r = run_episode(ZeroInput(), "DoublePendulum-Track-v0", seed=0,
+                    env_kwargs={"max_episode_steps": 5})
+    assert len(r.inputs) == 5 and r.env_id == "assm_gym/DoublePendulum-Track-v0"
