@@ -116,7 +116,7 @@ def test_readme_custom_task_runs_and_names_itself():
     exec(compile(code, "README.md", "exec"), ns)
     env, Circle = ns["env"], ns["Circle"]
     assert env.unwrapped.task == Circle() and env.unwrapped.n_steps == 400
-    np.testing.assert_allclose(env.unwrapped.task(2.0), [0.0, 40.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(env.unwrapped.task(2.0), [0.0, 40.0, 20.0], atol=1e-9)  # on the bowl
     res = run_episode(ZeroInput(), env, seed=0)
     assert res.task_name == "circle" and res.env_id == "assm_gym/Trunk-Figure8-v0"
     assert res.metrics["ise"] > 0 and len(res.inputs) == 400
