@@ -7,8 +7,11 @@ PY := $(VENV)/bin/python
 .PHONY: test test-slow leaderboard reference install clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
+	@echo "install: creating $(VENV) and installing assm-gym with its rl and dev extras (pip;"
+	@echo "install: about 1-2 min on a fresh clone, most of it the CPU torch wheel) ..."
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q -c constraints.txt -e ".[rl,dev]"
+	$(PY) -m pip install --disable-pip-version-check -c constraints.txt -e ".[rl,dev]"
+	@echo "install: done"
 	touch $@
 
 install: $(VENV)/.installed

@@ -6,6 +6,7 @@ keeps what finished. Workers only compute; nothing is written on them.
 """
 from __future__ import annotations
 
+import warnings
 from typing import Iterable, Iterator
 
 from .grid import Job, run_job
@@ -18,10 +19,20 @@ def _indexed(i: int, job: Job) -> tuple[int, dict]:
     return i, run_job(job)
 
 
+#: joblib's loky executor replaces a worker process between two episodes when the worker
+#: has grown (its memory-leak guard) or sat idle past its timeout, and warns "A worker
+#: stopped while some jobs were given to the executor"; no episode is lost (the next one
+#: runs on the new worker), so the leaderboard does not show it
+LOKY_RESTART = "A worker stopped while some jobs were given to the executor"
+
+
 def run_local(jobs: list[Job], n_jobs: int = 1) -> Iterator[tuple[Job, dict]]:
-    """Run ``jobs`` in ``n_jobs`` joblib (loky) processes; 1 runs them in this process."""
+    """Run ``jobs`` in ``n_jobs`` joblib (loky) processes; 1 runs them in this process.
+    loky's warning on a replaced worker (:data:`LOKY_RESTART`) is silenced: it loses no
+    episode."""
     from joblib import Parallel, delayed
 
+    warnings.filterwarnings("ignore", message=LOKY_RESTART, category=UserWarning)
     if not jobs:
         return
     parallel = Parallel(n_jobs=n_jobs, return_as="generator_unordered")

@@ -74,8 +74,11 @@ cache: every finished episode is stored in --cache (default leaderboard/output/c
   failed or diverged, with the message); --retry-failed runs them again.
 
 kernels: before the local workers start, the numba kernels of the robots and of the aSSM
-  are compiled once in the main process, which says so (a first run: tens of seconds
-  each; numba caches them on disk, later runs load them).
+  are compiled once in the main process, which says so, robot by robot (a first run:
+  tens of seconds each, about 90 s in all; numba caches them on disk, later runs load
+  them in about a second). joblib may replace a worker process between two episodes
+  (its memory guard); that loses no episode, and its "A worker stopped" warning is not
+  shown.
 
 entries (leaderboard/entries.py; --list says where each runs):
 {textwrap.fill(', '.join(ENTRIES), 86, initial_indent="  ", subsequent_indent="  ")}

@@ -80,14 +80,20 @@ def compile_kernels(jobs, stream=sys.stderr) -> float:
           "on disk for later runs) ...", file=stream, flush=True)
     start = time.perf_counter()
     missed, hit = _counts()
-    for env_id in by_robot.values():
+    steps = [(robot, lambda e=env_id: _exercise(e)) for robot, env_id in by_robot.items()]
+    steps += [(f"the {family} controllers", lambda j=job: run_job(replace(j, max_steps=2)))
+              for family, job in controllers.items()]      # run_job never raises
+    for k, (what_now, step) in enumerate(steps, 1):
+        t0 = time.perf_counter()
+        print(f"kernels: [{k}/{len(steps)}] {what_now} ...", file=stream, flush=True)
         try:
-            _exercise(env_id)
+            step()
         except Exception as exc:  # the episodes on it then fail and say why
-            print(f"kernels: {env_id} failed to run ({type(exc).__name__}: {exc})",
+            print(f"kernels: {what_now} failed to run ({type(exc).__name__}: {exc})",
                   file=stream, flush=True)
-    for job in controllers.values():
-        run_job(replace(job, max_steps=2))  # never raises; the real episodes report failures
+            continue
+        print(f"kernels: [{k}/{len(steps)}] {what_now} ready in {time.perf_counter() - t0:.1f} s",
+              file=stream, flush=True)
     missed_after, hit_after = _counts()
     wall = time.perf_counter() - start
     print(f"kernels: ready in {wall:.1f} s ({missed_after - missed} compiled, "

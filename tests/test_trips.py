@@ -81,3 +81,22 @@ def test_run_episode_takes_an_id_without_the_prefix():
     r = run_episode(ZeroInput(), "DoublePendulum-Track-v0", seed=0,
                     env_kwargs={"max_episode_steps": 5})
     assert len(r.inputs) == 5 and r.env_id == "assm_gym/DoublePendulum-Track-v0"
+
+
+@pytest.mark.parametrize("env_id, panels, obstacle", [("DoublePendulum-Track-v0", 2, False),
+                                                      ("Trunk-PacmanObstacles-v0", 3, True)])
+def test_rendered_frames_have_a_legend_and_no_empty_panel(env_id, panels, obstacle):
+    import gymnasium as gym
+    import numpy as np
+    env = gym.make(f"assm_gym/{env_id}", render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(np.zeros(env.action_space.shape))
+    frame = env.render()
+    fig = env.unwrapped._renderer.fig
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[:4] == ["target track", "tube", "tip path", "target now"]
+    assert ("obstacle" in labels) == obstacle and labels[-1] == "body"
+    assert len(fig.axes) == panels and frame.shape[1] == panels * 256   # 3.2 in at 80 dpi each
+    for ax in fig.axes:        # every panel draws something (no empty one)
+        assert ax.lines or ax.collections
+    env.close()

@@ -10,7 +10,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch
 
 
 def _limits(points: np.ndarray, margin: float) -> tuple[np.ndarray, float]:
@@ -19,12 +20,16 @@ def _limits(points: np.ndarray, margin: float) -> tuple[np.ndarray, float]:
 
 
 class Renderer:
-    """Draws frames for a robot whose workspace has ``n_w`` coordinates in ``units``."""
+    """Draws frames for a robot whose workspace has ``n_w`` coordinates in ``units``: a
+    panel per workspace view (x-y and x-z for a 3-D tip, the two angles for the pendulum)
+    and the body's side view, 3.2 x 3.2 inches each (``size`` overrides), with a legend
+    of what each mark is below them."""
 
-    def __init__(self, n_w: int, units: str, size=(9.6, 3.2), dpi: int = 80) -> None:
+    def __init__(self, n_w: int, units: str, size=None, dpi: int = 80) -> None:
+        self.views = [(0, 1), (0, 2)] if n_w == 3 else [(0, 1)]
+        size = size or (3.2 * (len(self.views) + 1), 3.2)
         self.fig = Figure(figsize=size, dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
-        self.views = [(0, 1), (0, 2)] if n_w == 3 else [(0, 1)]
         axes = self.fig.subplots(1, len(self.views) + 1)
         self.work_axes, self.body_ax = list(axes[:-1]), axes[-1]
         labels = "xyz" if n_w == 3 else [f"q{i + 1}" for i in range(n_w)]
@@ -63,7 +68,18 @@ class Renderer:
         self._body = [self.body_ax.plot([], [], "C2-", lw=1.2, animated=True)[0] for _ in skeleton]
         self._clock = self.work_axes[0].text(0.02, 0.95, "", transform=self.work_axes[0].transAxes,
                                              fontsize=8, va="top", animated=True)
-        self.fig.tight_layout()
+        for old in list(self.fig.legends):
+            old.remove()
+        marks = [(Line2D([], [], color="k", ls="--", lw=0.8), "target track"),
+                 (Patch(facecolor="0.6", alpha=0.3), "tube"),
+                 (Line2D([], [], color="C0", lw=1.5), "tip path"),
+                 (Line2D([], [], color="C3", marker="o", ls="", ms=4), "target now")]
+        if task.obstacles:
+            marks.append((Patch(facecolor="r", alpha=0.3), "obstacle"))
+        marks.append((Line2D([], [], color="C2", lw=1.2), "body"))
+        self.fig.legend(*zip(*marks), loc="lower center", ncol=len(marks), fontsize=7,
+                        frameon=False, handlelength=1.6, columnspacing=1.2)
+        self.fig.tight_layout(rect=(0, 0.08, 1, 1))
         self.canvas.draw()
         self._background = self.canvas.copy_from_bbox(self.fig.bbox)
         self._task = task
