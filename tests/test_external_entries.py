@@ -354,3 +354,13 @@ def test_the_header_says_whether_this_package_wrote_the_reference(tmp_path, monk
     assert "code is the reference's" in text and "records no model hashes" in text
     (tmp_path / "manifest.json").write_text(json.dumps({"models_hash": "other"}))
     assert "shipped model files hash" in manifest.merged_note(tmp_path, ["mine"])
+
+
+def test_the_walkthrough_shows_the_example_file_as_it_is():
+    doc = (ROOT / "docs" / "leaderboard.md").read_text()
+    block = doc.split("<!-- example: examples/my_pd.py -->")[1].split("<!-- /example -->")[0]
+    code = block.split("```python\n")[1].split("```")[0]
+    assert code == (ROOT / "examples" / "my_pd.py").read_text()
+    assert len(code.splitlines()) < 30
+    readme = (ROOT / "README.md").read_text()
+    assert "docs/leaderboard.md" in readme and "- **Cache and resume**" not in readme
