@@ -362,7 +362,12 @@ def main(argv=None, extra=None) -> int:
         merged_from = folder
         for r in records:
             r["row"][manifest.SOURCE] = manifest.THIS_RUN
-        records = records + manifest.reference_records(folder, jobs, args.merged)
+        merged = manifest.reference_records(folder, jobs, args.merged)
+        drawn = manifest.attach_cached_paths(merged, cache, ENTRIES)
+        notes = notes + [f"note: path figures show this run's entries and {drawn} of the "
+                         f"{len(merged)} reference rows (those this package has run and cached: "
+                         "`make leaderboard` or --rerun-reference caches them)"]
+        records = records + merged
     files = build_outputs(records, _header(args, jobs, notes, argv, merged_from))
     rows = [r for r in reference.read_rows(files["episodes.csv"])
             if r.get(manifest.SOURCE, manifest.THIS_RUN) == manifest.THIS_RUN]

@@ -61,6 +61,32 @@ def reference_records(folder: Path, jobs, entries) -> list[dict]:
     return out
 
 
+def attach_cached_paths(records: list[dict], cache, entries: dict) -> int:
+    """Give reference records the tip paths of the same episodes where this package ran
+    and cached them (the key holds this code version, so only this code's episodes
+    match); returns how many got one. The rows stay the reference's."""
+    from dataclasses import replace
+
+    from .cache import episode_key
+    from .grid import Job
+    found = 0
+    for rec in records:
+        row = rec["row"]
+        entry = entries.get(row["controller"])
+        if entry is None:
+            continue
+        steps = int(row["max_steps"]) if str(row.get("max_steps", "")).strip() else None
+        job = Job(entry, row["env_id"], int(row["seed"]), row["noise"], float(row["noise_bound"]),
+                  steps)
+        job = replace(job, key=episode_key(entry, job.env_id, job.seed, job.noise_bound,
+                                           job.options))
+        cached = cache.get(job)
+        if cached is not None and cached.get("tips") is not None:
+            rec.update({k: cached[k] for k in ("task", "tube_radius", "t", "tips", "targets")})
+            found += 1
+    return found
+
+
 def _reference_manifest(folder: Path) -> dict | None:
     p = Path(folder) / "manifest.json"
     try:

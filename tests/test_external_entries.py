@@ -64,6 +64,10 @@ def test_the_documented_example_runs_only_its_own_episodes_beside_the_reference(
         tmp_path, counted, monkeypatch, capsys):
     monkeypatch.chdir(ROOT)
     before = _git_status()
+    # zero input's episode run and cached by this package first: its path is drawn too
+    assert cli.main(["--quick", "--controllers", "zero-input", "--envs",
+                     "DoublePendulum-Track-v0"] + _io(tmp_path, "zero")) == 0
+    counted.clear()
     argv = ["--quick", "--entry", "examples/my_pd.py:MyPD"] + _io(tmp_path)
     assert cli.main(argv) == 0
     assert [(j.entry.name, j.env_id) for j in counted] == [("my-pd", PENDULUM)]  # its own only
@@ -88,6 +92,7 @@ def test_the_documented_example_runs_only_its_own_episodes_beside_the_reference(
                 and r["env_id"] == PENDULUM)
     assert float(mine["relative_ise"]) == pytest.approx(float(mine["ise"]) / assm, rel=1e-12)
     assert "Rows marked `this run` (`my-pd`)" in md
+    assert f"entries and 1 of the {len(ref_names)} reference rows" in md
     assert sorted(p.name for p in (out / "figures").iterdir()) == [
         "DoublePendulum-Track-v0-pareto.png", "DoublePendulum-Track-v0-paths.png",
         "DoublePendulum-Track-v0-relative-ise.png"]
@@ -211,6 +216,9 @@ def test_entry_specs_are_checked_before_any_episode(tmp_path, counted, monkeypat
     with pytest.raises(SystemExit):
         cli.main(["--entry", "a=bad.py:Good", "--entry", "a=bad.py:Slow"] + SHORT + _io(tmp_path))
     assert "two entries named 'a'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["--quick", "--update-reference", "--entry", "bad.py:Good"] + _io(tmp_path))
+    assert "not with entries of your own" in capsys.readouterr().err
 
 
 def test_a_ppo_agent_trained_with_plain_sb3_gets_a_row(tmp_path, counted):
