@@ -51,9 +51,19 @@ def max_violation(z, obstacles: Sequence) -> float:
 
 
 def tube_fraction(z, track_points, radius: float) -> float:
-    """Share of samples within ``radius`` of the nearest point of the (densely sampled) track."""
+    """Share of samples within ``radius`` of the nearest point of the (densely sampled) track
+    (the paper's; the leaderboard's *path tube*). ``radius`` in workspace units."""
     dist, _ = cKDTree(np.asarray(track_points)).query(np.atleast_2d(z))
     return float(np.mean(dist <= radius))
+
+
+def sync_tube_fraction(z, gamma, radius: float) -> float:
+    """Share of samples whose tip is within ``radius`` of the target of the same time,
+    ||z(t) - Gamma(t)|| <= radius (the leaderboard's *time tube*): unlike
+    :func:`tube_fraction` (the paper's *path tube*), a tip that stays on the track behind
+    or ahead of its target, or at rest on it, does not count."""
+    return float(np.mean(np.linalg.norm(np.asarray(z, float) - np.asarray(gamma, float),
+                                        axis=-1) <= radius))
 
 
 def nmte_each(y_pred, y_true, scale=None) -> np.ndarray:
@@ -130,6 +140,5 @@ def tracking_metrics(t, z, gamma, task, tube_radius: float, length_scale: float)
         "violation_ratio": violation_ratio(z_full, task.obstacles),
         "max_violation": max_violation(z_full, task.obstacles),
         "tube_fraction": tube_fraction(z, track, tube_radius),
-        "sync_tube_fraction": float(np.mean(
-            np.linalg.norm(np.asarray(z) - gamma, axis=-1) <= tube_radius)),
+        "sync_tube_fraction": sync_tube_fraction(z, gamma, tube_radius),
     }

@@ -473,18 +473,17 @@ def zip_algorithm(path) -> str:
 
 @lru_cache(maxsize=None)
 def _layouts() -> dict[str, tuple]:
-    """robot -> (observation shape, n_u, u_low, u_high) of its first track."""
-    import gymnasium as gym
-    from controllers.mpc import env_family
+    """robot -> (observation shape, n_u, u_low, u_high) of its envs (the default preview)."""
+    import inspect as _inspect
+
+    from assm_gym.envs.tracking import TrackingEnv
+    from assm_gym.robots import make_robot
+    preview = _inspect.signature(TrackingEnv.__init__).parameters["preview"].default
     out = {}
-    for env_id in TRACKS:
-        robot = env_family(env_id)[0]
-        if robot in out:
-            continue
-        env = gym.make(env_id)
-        r = env.unwrapped.robot
-        out[robot] = (env.observation_space.shape, r.n_u, tuple(r.u_low), tuple(r.u_high))
-        env.close()
+    for robot in ROBOTS:
+        r = make_robot(robot)
+        out[robot] = ((r.n_w * (2 + len(preview)),), r.n_u, tuple(map(float, r.u_low)),
+                      tuple(map(float, r.u_high)))
     return out
 
 

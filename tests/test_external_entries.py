@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from controllers import run_episode
-from leaderboard import backends, cli, external, manifest, outputs, reference
+from leaderboard import backends, cli, external, manifest, reference
 from leaderboard.entries import ENTRIES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -342,7 +342,9 @@ def test_the_time_tube_column_keeps_zero_input_off_the_top_on_the_arms():
             self.env_id, self.seed, self.noise = r["env_id"], int(r["seed"]), r["noise"]
             self.max_steps = None
     records = manifest.reference_records(folder, [_Job(r) for r in rows], ENTRIES.values())
-    md = outputs.build_outputs(records)["leaderboard.md"].decode()
+    from leaderboard import reports
+    cells = reports.aggregate(reports.add_relative_ise([dict(r["row"]) for r in records]))
+    md = reports.to_markdown(cells, {}, {})         # the tables as build_outputs draws them
     for env in ("ShortArm-Trifolium-v0", "LongArm-Spiral-v0"):
         for noise in ("none", "paper"):
             table = {r["controller"].strip("`"): r for r in _table(md, env, noise)}

@@ -55,3 +55,16 @@ def test_speed_slowness_and_timings():
     assert metrics.slowness(2.5, 5.0) == 0.5
     s = metrics.timing_stats([0.001, 0.002, 0.003])
     assert s["solve_ms_median"] == pytest.approx(2.0) and s["solve_ms_mean"] == pytest.approx(2.0)
+
+
+def test_time_tube_counts_the_current_target_path_tube_the_nearest_track_point():
+    """A tip at rest on a circular track: the path tube counts every sample, the time tube
+    only those while the target is near the tip."""
+    from assm_gym.metrics import sync_tube_fraction, tube_fraction
+    th = np.linspace(0, 2 * np.pi, 401)
+    gamma = np.stack([np.cos(th), np.sin(th)], axis=-1)
+    rest = np.tile([1.0, 0.0], (len(th), 1))
+    assert tube_fraction(rest, gamma, 0.1) == 1.0
+    near = np.linalg.norm(gamma - rest, axis=-1) <= 0.1
+    assert sync_tube_fraction(rest, gamma, 0.1) == pytest.approx(near.mean()) and near.mean() < 0.05
+    assert sync_tube_fraction(gamma, gamma, 0.0) == 1.0
