@@ -175,8 +175,8 @@ def _resolve(module: str, file: str, attr: str, path=()):
         spec = importlib.util.spec_from_file_location(name, p)
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod      # dataclasses and pickling look the module up
-        try:
-            spec.loader.exec_module(mod)
+        try:   # compiled from the source itself: no stale __pycache__ after a quick edit
+            exec(compile(p.read_bytes(), str(p), "exec"), mod.__dict__)
         except BaseException:
             sys.modules.pop(name, None)
             raise

@@ -131,7 +131,7 @@ def test_a_changed_gain_reruns_and_an_unchanged_entry_is_served(tmp_path, counte
     first = ise()
     counted.clear()
     assert cli.main(argv) == 0 and counted == [] and ise() == first    # served from the cache
-    src.write_text(GAIN_FILE.format(gain=50.0))
+    src.write_text(GAIN_FILE.format(gain=9.0))   # same size, same second: still seen
     assert cli.main(argv) == 0 and len(counted) == 1                     # the key saw the gain
     second = ise()
     assert second != first
