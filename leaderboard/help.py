@@ -55,6 +55,8 @@ outputs (OUT, default leaderboard/output/MODE/, MODE one of {', '.join(MODES)} o
                     relative-ISE bars, Pareto plot of median solve time against ISE; per
                     robot of the generalisation grid: boxes of the relative ISE per seed
   reproduction.txt  the reproduction verdict (also printed last)
+  manifest.json     versions, the command, each entry's origin and source hash, model
+                    file hashes and the cells: what reruns the run's rows
 
 reference: leaderboard/reference/quick/ and full/ are the committed output sets of
   --quick and --full. A run only reads them: it ends by comparing the episodes it shares
