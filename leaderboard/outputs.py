@@ -58,7 +58,8 @@ def _figures(records, rows, cells) -> tuple[dict[str, bytes], dict[str, list[tup
         cs = [c for c in cells if c["env_id"] == env_id]
         short = env_id.split("/")[-1]
         units = next((r["task"].units for r in records
-                      if r["row"]["env_id"] == env_id and r["task"] is not None), "")
+                      if r["row"]["env_id"] == env_id and r["task"] is not None), None) \
+            or _units(env_id)
         if env_id in RANDOM_ENVS.values():
             names = [c["controller"] for c in reports.generalisation_order(cs)]
             put(env_id, "relative ISE per seed (boxes)", f"{short}-generalisation.png",
@@ -71,12 +72,24 @@ def _figures(records, rows, cells) -> tuple[dict[str, bytes], dict[str, list[tup
     return pngs, links
 
 
+def _units(env_id: str) -> str:
+    """The workspace units of a registered env's task (without building the env)."""
+    from assm_gym.envs.registry import ENVS
+    from assm_gym.tasks import make_task
+    try:
+        return make_task(ENVS[env_id.split("/", 1)[1]][1]).units
+    except (KeyError, IndexError, ValueError):
+        return ""
+
+
 def build_outputs(records: list[dict], header: str = "") -> dict[str, bytes]:
     """episodes.csv, leaderboard.csv, leaderboard.md and figures/*.png of ``records``."""
     rows = reports.add_relative_ise([dict(r["row"]) for r in records])
     cells = reports.aggregate(rows)
     files, links = _figures(records, rows, cells)
     units = {r["row"]["env_id"]: r["task"].units for r in records if r["task"] is not None}
+    for env_id in {r["row"]["env_id"] for r in records} - set(units):  # only failed / merged rows
+        units[env_id] = _units(env_id)
     files["episodes.csv"] = reports.to_csv(rows, reports.episode_columns(rows)).encode()
     files["leaderboard.csv"] = reports.to_csv(cells, reports.cell_columns(cells)).encode()
     files[MARKER] = reports.to_markdown(cells, units, links, header,
