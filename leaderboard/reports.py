@@ -220,13 +220,16 @@ def _generalisation_table(env_id: str, cells: list[dict], u: str) -> list[str]:
         return []
     robot = next((r for r, e in RANDOM_ENVS.items() if e == env_id), "robot")
     seeds = max((c["seeds"] for c in cs), key=lambda x: len(x.split()))
+    mixed = any(SOURCE in c for c in cells)
     out = [f"### {robot}: {env_id.split('/')[-1]}, {_seed_span(seeds)}", "",
-           "| # | controller | rel. aSSM | rel. zero | ISE [" + UNITS.get(u, u + "² s") + "] | "
+           "| # | controller | " + ("row | " if mixed else "") + "rel. aSSM | rel. zero | ISE ["
+           + UNITS.get(u, u + "² s") + "] | "
            "path tube | time tube | max violation [" + u + "] | solve ms median | privileged | ok |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "|---|---|" + ("---|" if mixed else "") + "---|---|---|---|---|---|---|---|---|"]
     for rank, c in enumerate(cs, 1):
         out.append("| " + " | ".join([
-            str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _spread(c, "relative_ise"),
+            str(rank) if c["n_ok"] else "-", f"`{c['controller']}`"]
+            + ([c.get(SOURCE, THIS_RUN)] if mixed else []) + [_spread(c, "relative_ise"),
             _spread(c, "relative_ise_zero"), _spread(c, "ise"), _spread(c, "tube_fraction"),
             _spread(c, "sync_tube_fraction"),
             _spread(c, "max_violation"), _spread(c, "solve_ms_median"),
