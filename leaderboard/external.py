@@ -593,4 +593,10 @@ def check_names(external, builtin=ENTRIES) -> None:
 def describe(entry: Entry) -> str:
     """One line: name, where it runs, what it is."""
     where = ", ".join(robots_of(entry))
-    return f"{entry.name:24s} {where:40s} {entry.origin or entry.family}"
+    what = entry.origin or entry.family
+    if isinstance(entry.factory, ImportedFactory):
+        try:
+            entry.factory.resolve()
+        except Exception as exc:
+            what += f" -- does not import: {type(exc).__name__}: {exc}"
+    return f"{entry.name:24s} {where:44s} {what}"
