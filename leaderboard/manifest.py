@@ -180,7 +180,6 @@ def build(args, jobs, argv, folder: Path) -> bytes:
         "rerun": "the same command from the same folder reruns every row of this run (each "
                  "entry's origin names its file or package); --controllers/--envs/--seeds "
                  "narrow it to one row",
-        "cwd": str(Path.cwd()),
         "code_version": code_version(),
         "models_hash": _all_models(),
         "versions": _versions(),
