@@ -216,9 +216,9 @@ def _arguments(argv, extra=None):
         parser.error(f"--step-time-limit must be > 0 seconds, got {args.step_time_limit}")
     named = [n for n in dict.fromkeys(args.controllers or []) if n in ENTRIES]
     default = [n for n, e in ENTRIES.items() if e.quick or not args.quick]
-    # with entries of your own: the built-in ones named (default: all) are merged from the
-    # reference, not run, unless --rerun-reference
-    builtin = [ENTRIES[n] for n in (named or ([] if args.controllers else default))]
+    # with entries of your own: the built-in ones named (default: the mode's) are merged
+    # from the reference, not run, unless --rerun-reference
+    builtin = [ENTRIES[n] for n in (named or default)]
     args.merged = builtin if args.external and not args.rerun_reference else []
     entries = (builtin if not args.merged else []) + args.external
     if args.envs:
