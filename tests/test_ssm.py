@@ -104,6 +104,45 @@ def test_learning_recovers_a_known_polynomial_system_exactly():
     assert StaticSSM(dim=2, n_w=1, n_r=1, dt=0.01).fit(trajs[:5]).score(trajs[5:]) > 1.0
 
 
+def _three_mode_decays(n=6, T=600, dt=0.02, seed=3):
+    """A linear oscillator of three damped modes observed at one point: mode 1 slow and
+    strong, mode 2 slower than mode 3 but weakly excited, mode 3 fast with more variance
+    than mode 2. Returns the scalar decays (T, 1) and the true eigenvalues."""
+    lam = np.array([-0.1 + 1.0j, -0.3 + 5.0j, -3.0 + 20.0j])
+    amp = np.array([1.0, 0.05, 0.5])
+    rng = np.random.default_rng(seed)
+    t = np.arange(T) * dt
+    out = []
+    for _ in range(n):
+        ph = rng.uniform(0, 2 * np.pi, 3)
+        a = amp * rng.uniform(0.5, 1.0, 3)
+        out.append(np.sum(a * np.exp(lam * t[:, None]).real * np.cos(ph)
+                          - a * np.exp(lam * t[:, None]).imag * np.sin(ph), axis=1)[:, None])
+    return out, lam
+
+
+def test_spectral_tangent_recovers_a_weak_slow_pair_that_the_svd_misses():
+    """The tangent space by spectrum (controllers/ssm/tangent.py): in a delay embedding of
+    one observed coordinate, the SVD ranks the fast but large third mode above the weak
+    second one, so a 4D SVD chart holds modes 1 and 3; the spectral choice holds 1 and 2."""
+    decays, lam = _three_mode_decays()
+    kw = dict(dim=4, n_w=1, n_r=1, n_copies=8, stride=2, dt=0.02)
+    svd = StaticSSM(**kw).fit(decays[:5])
+    spec = StaticSSM(**kw, tangent="spectral").fit(decays[:5])
+    got_svd = np.sort_complex(svd.linear_spectrum()[svd.linear_spectrum().imag > 0])
+    got = np.sort_complex(spec.linear_spectrum()[spec.linear_spectrum().imag > 0])
+    want = np.sort_complex(lam[:2])
+    assert np.allclose(got, want, rtol=1e-3), got
+    assert not np.allclose(got_svd, want, rtol=0.1), got_svd   # the SVD misses mode 2
+    assert spec.score(decays[5:]) < 0.5 * svd.score(decays[5:])
+    # the chart is orthonormal and d wide; an impossible d is refused with its reason
+    assert np.allclose(spec.V_.T @ spec.V_, np.eye(4), atol=1e-10)
+    with pytest.raises(ValueError, match="overfill"):
+        StaticSSM(**dict(kw, dim=3), tangent="spectral").fit(decays[:5])
+    with pytest.raises(ValueError, match="tangent"):
+        StaticSSM(dim=2, n_w=1, n_r=1, tangent="pca")
+
+
 # -- interpolation ---------------------------------------------------------------------------------
 def test_midw_reproduces_nodes_and_is_a_convex_combination():
     rng = np.random.default_rng(2)
@@ -425,3 +464,19 @@ def test_kernels_of_a_frozen_local_model_equal_its_numpy_equations():
     f = np.einsum("...n,...nd->...d", m._t_weights(q),
                   m._t_f - np.einsum("nde,...ne->...nd", m._t_A, dr))
     np.testing.assert_allclose(c["u_s"], np.einsum("kud,kd->ku", np.linalg.pinv(c["B"]), f), **close)
+
+
+def test_a_spectral_chart_model_round_trips_and_the_cli_refuses_a_bad_tangent(pendulum_data, tmp_path):
+    """assm-learn --tangent spectral writes models that keep the setting and predict as
+    before; the pendulum's 2D spectral chart holds its slowest pair like the SVD one."""
+    from controllers.ssm.learning import main as learn_main
+    assert learn_main([str(pendulum_data), "-o", str(tmp_path), "--dim", "2", "--tangent",
+                       "spectral", "--variants", "adiabatic", "--interp", "qpr"]) == 0
+    m = load_model(tmp_path / "double_pendulum_adiabatic_qpr.npz")
+    assert m.tangent == "spectral"
+    data = load_dataset(pendulum_data)
+    svd = fit_static(data, **SETTINGS).ssms[data.origin].linear_spectrum()
+    spec = fit_static(data, **dict(SETTINGS, tangent="spectral")).ssms[data.origin].linear_spectrum()
+    assert np.allclose(np.sort_complex(spec), np.sort_complex(svd), rtol=0.05)
+    with pytest.raises(SystemExit):
+        learn_main([str(pendulum_data), "-o", str(tmp_path), "--tangent", "dmd"])

@@ -26,8 +26,9 @@ class StaticSettings:
     """The settings of the static SSMs (see :class:`.static.StaticSSM`): SSM dimension d,
     degrees n_w of W and n_r of R, delay copies p and their ``stride`` [samples], the
     truncation ``t_trunc`` and length ``t_max`` of each decay [s], the finite-difference
-    order, the ridge, and the tangent-basis ``alignment`` ("global": every point in the
-    origin's chart V_0; "procrustes": each point's own SVD basis rotated onto V_0)."""
+    order, the ridge, the tangent-basis ``alignment`` ("global": every point in the
+    origin's chart V_0; "procrustes": each point's own basis rotated onto V_0) and how a
+    basis is chosen, ``tangent`` ("svd": by variance; "spectral": the slowest modes)."""
 
     dim: int = 2
     n_w: int = 3
@@ -39,10 +40,13 @@ class StaticSettings:
     ridge: float = 0.0
     alignment: str = "global"
     stride: int = 1
+    tangent: str = "svd"
 
     def __post_init__(self):
         if self.alignment not in ("global", "procrustes"):
             raise ValueError("alignment must be 'global' or 'procrustes'")
+        if self.tangent not in ("svd", "spectral"):
+            raise ValueError("tangent must be 'svd' or 'spectral'")
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

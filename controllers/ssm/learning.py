@@ -92,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--ridge", type=float, help="ridge on scaled features")
     ap.add_argument("--alignment", choices=["global", "procrustes"], help="tangent-basis "
                     "alignment: one chart V_0 (global, default) or Procrustes onto V_0")
+    ap.add_argument("--tangent", choices=["svd", "spectral"], help="how the origin's chart "
+                    "V_0 is chosen: the d directions of largest variance (svd, default) or the "
+                    "slowest d modes of a linear (DMD) fit of the decays (spectral)")
     ap.add_argument("--grid", choices=["tip", "reduced"], help="grid coordinates q")
     ap.add_argument("--qpr-grid", choices=["tip", "reduced"], help="grid for QPR models only")
     ap.add_argument("--forcing", choices=["taylor", "interpolated"], help="static forcing "
@@ -112,7 +115,7 @@ def main(argv=None) -> int:
         return 2
     settings = {k: getattr(a, k) for k in ("dim", "n_w", "n_r", "n_copies", "stride", "t_trunc",
                                            "t_max", "fd_order", "ridge", "alignment", "grid",
-                                           "qpr_grid", "forcing")}
+                                           "qpr_grid", "forcing", "tangent")}
     t0 = time.perf_counter()
     models = learn(data, [v.strip() for v in a.variants.split(",") if v.strip()],
                    [i.strip() for i in a.interp.split(",") if i.strip()], a.preset, **settings)

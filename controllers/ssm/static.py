@@ -5,7 +5,9 @@ The steps, for decays z(t) about a static observable z_s:
 1. delay embedding y_k = [z_{k-p+1}; ...; z_k] - y_s (oldest first), y_s = p copies of z_s;
 2. tail truncation: drop the first ``t_trunc`` seconds of each decay;
 3. tangent space V (dim y x d): the d leading left singular vectors of the truncated
-   training snapshots (or a given chart, e.g. the origin's V_0); r = V^T y;
+   training snapshots (``tangent="svd"``), or the slowest d-dimensional spectral
+   subspace of a linear fit of them (``"spectral"``, :mod:`.tangent`), or a given chart
+   (e.g. the origin's V_0); r = V^T y;
 4. parametrisation W: least squares y = W phi_w(r), monomials of degree 1..n_w;
 5. reduced dynamics R: least squares dr/dt = R phi_r(r), degree 1..n_r, dr/dt by a
    central finite difference of order ``fd_order`` along each decay (ends trimmed);
@@ -22,6 +24,7 @@ from assm_gym.metrics import nmte
 
 from .features import (_evaluator, delay_embed, finite_difference, monomial_exponents, monomials,
                        rk4, static_delay_vector)
+from .tangent import spectral_tangent
 
 
 def _lstsq(Phi: np.ndarray, Y: np.ndarray, ridge: float = 0.0) -> np.ndarray:
@@ -53,6 +56,9 @@ class StaticSSM:
         ridge: ridge on the spread-scaled features (0 = plain least squares).
         V: a fixed chart (dim y x d) instead of the SVD (e.g. the origin's V_0).
         dt: sampling step [s] when ``fit`` gets plain arrays.
+        tangent: how V is chosen when none is given: ``"svd"`` (the d directions of
+            largest variance) or ``"spectral"`` (the slowest d modes of a DMD of the
+            decays, :func:`.tangent.spectral_tangent`).
 
     Fitted attributes: ``V_``, ``W_`` (p x m_w), ``R_`` (d x m_r), ``exps_w_``,
     ``exps_r_``, ``y_s_`` (static delay vector), ``obs_s_``, ``z_s_``, ``u_s_``, ``dt_``,
@@ -61,7 +67,11 @@ class StaticSSM:
 
     def __init__(self, dim: int, n_w: int, n_r: int, n_copies: int = 1, t_trunc: float = 0.0,
                  t_max: float | None = None, fd_order: int = 8, ridge: float = 0.0,
-                 V: np.ndarray | None = None, dt: float | None = None, stride: int = 1) -> None:
+                 V: np.ndarray | None = None, dt: float | None = None, stride: int = 1,
+                 tangent: str = "svd") -> None:
+        if tangent not in ("svd", "spectral"):
+            raise ValueError(f"tangent must be 'svd' or 'spectral', got {tangent!r}")
+        self.tangent = tangent
         self.dim, self.n_w, self.n_r, self.n_copies = int(dim), int(n_w), int(n_r), int(n_copies)
         self.t_trunc, self.t_max, self.fd_order = float(t_trunc), t_max, int(fd_order)
         self.ridge, self.V, self.dt, self.stride = float(ridge), V, dt, int(stride)
@@ -95,7 +105,10 @@ class StaticSSM:
         self.z_s_ = None if ds is None else np.asarray(ds.z_s, float)
         Ys = [self.embed(t) for t in trajs]
         Y = np.concatenate(Ys)
-        if self.V is None:
+        if self.V is None and self.tangent == "spectral":
+            V, self.tangent_spectrum_ = spectral_tangent(Ys, self.dt_, self.dim)
+            self.sigma_ = np.linalg.svd(Y.T, compute_uv=False)
+        elif self.V is None:
             U, s, _ = np.linalg.svd(Y.T, full_matrices=False)
             V = U[:, :self.dim]
             # a deterministic orientation: the largest entry of each column positive

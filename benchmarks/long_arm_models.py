@@ -1,0 +1,140 @@
+"""The long arm's reduced models side by side (issue 26, item 4): 4D as shipped (SVD
+chart), and 4D, 6D, 8D with the chart chosen by spectrum (``--tangent spectral``), all
+from one probing data file.
+
+    python -m controllers.ssm.probe long_arm -o data/long_arm_s0.npz --seed 0   # ~1.5 min
+    python benchmarks/long_arm_models.py                      # ~2 min on 1 core
+    python benchmarks/long_arm_models.py --closed-loop 101    # + the aSSM MPC on a training seed
+
+Per model:
+
+- the test-decay NMTE over the static points (mean, median, max) [%];
+- the origin spectrum against the simulator's own modes (``benchmarks/arm_modes.py``: the
+  rest state's first and second bending pairs, identified from the whole centreline), as
+  the relative distance of the nearest learned eigenvalue to each;
+- forced-response errors on two fresh random-input runs about rest (|u_d| <= 10 N m,
+  knots every 0.5 s, as the probing's runs, and every 0.1 s, as an MPC's inputs vary),
+  through the MPC's own protocol (``benchmarks/model_vs_koopman.py:kstep_errors``, the row's
+  horizon N = 5): the tip at r0 (k = 0, the chart and lift), the offset-corrected k = 1 and
+  k = N errors [mm], beside holding the tip still and the Koopman model;
+- with ``--closed-loop SEED ...``: the aSSM MPC with the long arm's row
+  (``controllers/mpc/settings.py``) on ``LongArm-Random-v0`` at those training seeds [m^2 s].
+
+Ends with ``name=value`` lines: ``<model>_test_nmte``, ``<model>_mode1_err``,
+``<model>_mode2_err`` (relative; 1 where the model holds no such pair),
+``<model>_k5_fast_mm``, ``koopman_k5_fast_mm``, ``hold_k5_fast_mm`` and, with closed loops,
+``<model>_ise``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE.parent), str(HERE)]
+
+import numpy as np  # noqa: E402
+
+import assm_gym  # noqa: E402,F401
+from arm_modes import euler_bernoulli, modes, pulse_responses  # noqa: E402
+from assm_gym.robots import make_robot  # noqa: E402
+from baselines.koopman import load_koopman  # noqa: E402
+from controllers import run_episode  # noqa: E402
+from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
+from controllers.mpc import closed_loop  # noqa: E402
+from controllers.ssm import load_dataset  # noqa: E402
+from controllers.ssm.learning import learn  # noqa: E402
+from controllers.ssm.validate import controlled_test_run  # noqa: E402
+from model_vs_koopman import kstep_errors  # noqa: E402
+
+ENV = "assm_gym/LongArm-Random-v0"
+# name -> learning settings over the preset (the 8D chart: 6 copies, 18 >= 2 d + 1 entries)
+MODELS = {
+    "4d_svd": {},
+    "4d_spectral": dict(tangent="spectral", n_copies=6),
+    "6d_spectral": dict(dim=6, tangent="spectral", n_copies=6),
+    "8d_spectral": dict(dim=8, tangent="spectral", n_copies=6),
+}
+
+
+def simulator_pairs(robot) -> list[complex]:
+    """The rest state's first and second bending pairs [1/s] (benchmarks/arm_modes.py)."""
+    lam, _, _ = modes(pulse_responses(robot, np.zeros(robot.n_u), 0.02, 8.0), robot.dt)
+    return [complex(lam[np.argmin(np.abs(lam.imag - w))]) for w in euler_bernoulli(robot.spec)[:2]]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default="data/long_arm_s0.npz", help="probing data file (default data/long_arm_s0.npz)")
+    ap.add_argument("--closed-loop", type=int, nargs="*", default=[], metavar="SEED",
+                    help="training seeds of LongArm-Random-v0 to run the aSSM MPC on (default none)")
+    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    args = ap.parse_args(argv)
+    if set(args.closed_loop) & set(range(200, 210)):
+        ap.error("seeds 200-209 are the test set")
+    if not Path(args.data).is_file():
+        ap.error(f"{args.data} not found; probe it first: python -m controllers.ssm.probe long_arm "
+                 f"-o {args.data} --seed 0")
+    data = load_dataset(args.data)
+    robot = make_robot("long_arm")
+    ref = simulator_pairs(robot)
+    print("simulator's bending pairs at rest: " + ", ".join(f"{z.real:.3f}{z.imag:+.3f}i" for z in ref))
+    runs = {"slow": controlled_test_run(robot, 8.0, 10.0, 0.5, seed=7),
+            "fast": controlled_test_run(robot, 8.0, 10.0, 0.1, seed=7)}
+    row = closed_loop("long_arm")
+    N = int(row.settings.cost.horizon)
+    heads = []
+
+    def kstep(pm, tag):
+        out = {}
+        for name, run in runs.items():
+            e = kstep_errors(pm, run.obs, run.u, run.dt, N)
+            out[name] = e
+            print(f"  {name} inputs ({tag}): tip at r0 {1e3 * e['raw'][0]:7.2f} mm | corrected k=1 "
+                  f"{1e3 * e['corrected'][1]:7.3f} k={N} {1e3 * e['corrected'][N]:7.2f} mm | hold k={N} "
+                  f"{1e3 * e['hold'][N]:6.2f} mm")
+        return out
+
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.models:
+            fitted = learn(data, ["adiabatic"], ["qpr"], **MODELS[name])
+            fits, model = fitted["_fits"], fitted["adiabatic_qpr"]
+            nm = fits.test_nmte
+            lam = fits.ssms[fits.origin].linear_spectrum()
+            lam = lam[lam.imag > 0]
+            errs = [float(np.min(np.abs(lam - z)) / abs(z)) if lam.size else 1.0 for z in ref]
+            errs = [e if e < 0.5 else 1.0 for e in errs]        # no pair near it
+            print(f"== {name}: {MODELS[name] or 'the preset'}; test NMTE {np.nanmean(nm):.2f}% "
+                  f"(median {np.nanmedian(nm):.2f}, max {np.nanmax(nm):.2f}); origin pairs "
+                  + ", ".join(f"{z.real:.3f}{z.imag:+.3f}i" for z in sorted(lam, key=lambda z: z.imag))
+                  + f"; distance to the first / second pair {errs[0]:.3f} / {errs[1]:.3f}")
+            e = kstep(SSMPlanningModel(model), name)
+            heads += [f"{name}_test_nmte={np.nanmean(nm):.4g}", f"{name}_mode1_err={errs[0]:.3g}",
+                      f"{name}_mode2_err={errs[1]:.3g}",
+                      f"{name}_k5_fast_mm={1e3 * e['fast']['corrected'][N]:.4g}"]
+            if args.closed_loop:
+                path = Path(tmp) / f"{name}.npz"
+                model.save(path)
+                ise = []
+                for seed in args.closed_loop:
+                    from controllers.ssm import load_model
+                    r = run_episode(ASSMMPC(load_model(path), row.settings), ENV, seed=seed)
+                    ise.append(np.inf if r.diverged else r.metrics["ise"])
+                print(f"  closed loop (seeds {args.closed_loop}): ISE " + " ".join(f"{x:.4g}" for x in ise))
+                heads.append(f"{name}_ise={np.median(ise):.4g}")
+    print("== koopman (the shipped model)")
+    e = kstep(load_koopman("long_arm"), "koopman")
+    heads += [f"koopman_k5_fast_mm={1e3 * e['fast']['corrected'][N]:.4g}",
+              f"hold_k5_fast_mm={1e3 * e['fast']['hold'][N]:.4g}"]
+    for h in heads:
+        print(h)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
