@@ -95,6 +95,36 @@ class Robot(ABC):
     def equilibrium(self, u) -> np.ndarray:
         """The static (zero-velocity) state under the constant input ``u``."""
 
+    # -- physical parameters (assm_gym.robots.params, docs/robots.md) ---------------
+    def physical_parameters(self) -> dict:
+        """name -> :class:`~assm_gym.robots.params.Parameter` (nominal value, unit, valid
+        range) of every physical parameter this robot lets be set and drawn; the base
+        class has none."""
+        return {}
+
+    @property
+    def physical(self) -> dict:
+        """The current value of every physical parameter (a copy), in their units."""
+        return dict(getattr(self, "_physical", {}))
+
+    def set_physical(self, values: dict | None = None, **kw) -> None:
+        """Set physical parameters by name (others keep their value) and rebuild what
+        depends on them; the state is reset to the new robot's rest state when anything
+        changed. Raises ``ValueError`` for an unknown name or a value outside its valid
+        range, listing every parameter with its range."""
+        from .params import check_physical
+        values = check_physical(self.name, self.physical_parameters(), {**(values or {}), **kw})
+        changed = {k: v for k, v in values.items() if self._physical.get(k) != v}
+        if changed:
+            self._apply_physical(changed)
+            self.reset()
+
+    def _apply_physical(self, values: dict) -> None:
+        """Store the checked ``values`` in ``self._physical`` and rebuild what depends on
+        them (subclasses with parameters override it)."""
+        if values:
+            raise ValueError(f"{self.name} has no physical parameters")
+
     # -- derived conveniences ---------------------------------------------------
     def observable(self) -> np.ndarray:
         """What an experimenter measures: the tip by default; it starts with the tip.

@@ -1,6 +1,7 @@
 """The arm robot: the Robot contract on a PyElastica Cosserat rod (see the package docstring)."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ import elastica as ea
 from elastica.boundary_conditions import OneEndFixedBC
 
 from ..base import Robot, SimulationDiverged
+from ..params import Parameter
 from .kernels import ArmSimulator, PointCouples, fast_substeps, rod_arrays, state_ok
 from .spec import LONG_ARM, SHORT_ARM, ArmSpec
 from .statics import static_sweep
@@ -35,6 +37,11 @@ class ElasticArm(Robot):
             ``spec.torque_limit``, ``spec.seed_torque_limit`` gives the paper's (the
             default substep stays stable under bang-bang couples at the calibrated bound,
             ``tests/test_arms.py``).
+        physical: physical parameters by name (:meth:`physical_parameters`: ``E`` [Pa],
+            ``rho`` [kg/m^3], ``radius`` [m], ``damping`` (the dissipation nu)
+            [kg/(m s)]); unnamed ones nominal (``spec``). The default substep follows
+            them (0.9 of the stability limit scaled by the fit of
+            :meth:`ArmSpec.stability_limit`), so a stiffer or lighter rod stays stable.
     """
 
     spec: ArmSpec = SHORT_ARM
@@ -44,9 +51,12 @@ class ElasticArm(Robot):
 
     def __init__(self, n_elem: int = 20, dt: float = 0.02, substep_dt: float | None = None,
                  damping: bool = True, fast: bool = True, max_speed: float = 1e3,
-                 torque_limit: float | None = None) -> None:
+                 torque_limit: float | None = None, physical: dict | None = None) -> None:
         super().__init__()
         spec = self.spec
+        self._nominal_spec = spec
+        self._physical = {"E": spec.youngs_modulus, "rho": spec.density,
+                          "radius": spec.radius, "damping": spec.dissipation}
         if n_elem < 4 or dt <= 0 or max_speed <= 0:
             raise ValueError("n_elem >= 4, dt > 0 and max_speed > 0 are required")
         self.name = spec.name
@@ -64,12 +74,10 @@ class ElasticArm(Robot):
         self.fast = bool(fast)
         self.max_speed = float(max_speed)
         self.dt = float(dt)
-        if substep_dt is None:
-            substep_dt = (0.9 if damping else 0.45) * spec.stability_limit(self.n_elem)
-        if substep_dt <= 0:
+        self._substep_arg = substep_dt
+        if substep_dt is not None and substep_dt <= 0:
             raise ValueError("substep_dt must be positive")
-        self.n_substeps = max(1, int(math.ceil(self.dt / substep_dt - 1e-9)))
-        self.substep_dt = self.dt / self.n_substeps
+        self._set_substep()
         self.dl = spec.length / self.n_elem
         # couple points: arc lengths and the element each one acts on
         self.couple_arclengths = spec.length * np.arange(1, self.n_points + 1) / self.n_points
@@ -82,15 +90,67 @@ class ElasticArm(Robot):
         self._build()
         self._rest = self.state
         self._t = np.float64(0.0)
+        if physical:
+            self.set_physical(physical)
+
+    def _set_substep(self) -> None:
+        """n_substeps and substep_dt from the given substep or, by default, 0.9 (undamped:
+        0.45) of the stability limit: the measured one of the nominal rod, scaled by the
+        fit's ratio of the current rod to the nominal one (1 / sqrt(E / rho) for the
+        bending term) when its parameters differ."""
+        substep_dt = self._substep_arg
+        if substep_dt is None:
+            nominal = self._nominal_spec
+            limit = nominal.stability_limit(self.n_elem)
+            if self.spec != nominal:
+                fit = lambda sp: ArmSpec.stability_limit(dataclasses.replace(sp, stable_dt=()),
+                                                         self.n_elem)
+                limit *= fit(self.spec) / fit(nominal)
+            substep_dt = (0.9 if self.damping else 0.45) * limit
+        self.n_substeps = max(1, int(math.ceil(self.dt / substep_dt - 1e-9)))
+        self.substep_dt = self.dt / self.n_substeps
+
+    # -- physical parameters ----------------------------------------------------------
+    def physical_parameters(self) -> dict:
+        """``E``, ``rho``, ``radius``, ``damping``: nominal the arm's ``spec``; valid from
+        a quarter to four times the nominal E and rho (the substep follows them), half
+        to twice the radius (r / L <= 0.1 keeps the short arm a slender rod), zero to
+        five times the nominal dissipation."""
+        sp = self._nominal_spec
+        return {p.name: p for p in (
+            Parameter("E", sp.youngs_modulus, "Pa", 0.25 * sp.youngs_modulus,
+                      4.0 * sp.youngs_modulus, "Young's modulus (shear modulus E / 3)"),
+            Parameter("rho", sp.density, "kg/m^3", 0.25 * sp.density, 4.0 * sp.density,
+                      "density"),
+            Parameter("radius", sp.radius, "m", 0.5 * sp.radius, 2.0 * sp.radius,
+                      "cross-section radius"),
+            Parameter("damping", sp.dissipation, "kg/(m s)", 0.0, 5.0 * sp.dissipation,
+                      "dissipation per unit length nu (force nu v, couple nu omega)"),
+        )}
+
+    def _apply_physical(self, values: dict) -> None:
+        """A new spec with the values, the substep for it, and the PyElastica rod rebuilt
+        from it (a few ms; the jitted loops take the rod's arrays as arguments, so
+        nothing recompiles); the rest state is the straight rod again."""
+        self._physical.update(values)
+        p = self._physical
+        self.spec = dataclasses.replace(self._nominal_spec, youngs_modulus=p["E"],
+                                        density=p["rho"], radius=p["radius"],
+                                        dissipation=p["damping"])
+        self.radius = float(p["radius"])
+        self._set_substep()
+        self._build()
+        self._rest = self.state
 
     # PyElastica's simulator holds closures (not picklable, and a plain deepcopy would
     # share them with the original rod): copies rebuild the simulator and load the state.
     def __getstate__(self) -> dict:
         return {"kwargs": self._init_kwargs, "state": self.state, "time": self.time,
-                "t": float(self._t), "couples": self._couples.copy()}
+                "t": float(self._t), "couples": self._couples.copy(),
+                "physical": self.physical}
 
     def __setstate__(self, d: dict) -> None:
-        self.__init__(**d["kwargs"])
+        self.__init__(**d["kwargs"], physical=d.get("physical"))
         self.state = d["state"]
         self.time, self._t = d["time"], np.float64(d["t"])
         self._couples[:] = d["couples"]

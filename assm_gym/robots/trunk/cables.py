@@ -24,11 +24,20 @@ import numpy as np
 N_CABLES = 8
 
 
-def cable_points_reference(i: int) -> np.ndarray:
-    """The points of cable i in the world frame at rest, (k, 3) [mm]."""
+CABLE_OFFSET = 10.0    # nominal distance of every cable from the axis at the base [mm]
+
+
+def cable_points_reference(i: int, offset: float = CABLE_OFFSET) -> np.ndarray:
+    """The points of cable i in the world frame at rest, (k, 3) [mm].
+
+    ``offset``: the cable's distance from the trunk's axis at the base [mm]; every
+    point's distance from the axis scales with it (the nominal 10 mm gives the
+    reference model's points exactly)."""
     j = np.arange(10)
     off = 10.0 - 0.71734 * j
-    pts = [(0.0, 10.0, 0.0)]
+    if offset != CABLE_OFFSET:
+        off = off * (float(offset) / CABLE_OFFSET)
+    pts = [(0.0, 10.0 * (float(offset) / CABLE_OFFSET), 0.0)]
     for jj in j:
         pts.append((0.0, off[jj], 21.0 + 17.4853 * jj))
         pts.append((0.0, off[jj], 27.0 + 17.4853 * jj))
@@ -62,10 +71,11 @@ class Cables:
         start: (9,) offsets: cable i has points start[i] .. start[i + 1] - 1.
     """
 
-    def __init__(self, nodes: np.ndarray, tets: np.ndarray):
+    def __init__(self, nodes: np.ndarray, tets: np.ndarray, offset: float = CABLE_OFFSET):
+        """Embed the cables with their distance ``offset`` from the axis at the base [mm]."""
         pn, pw, start = [], [], [0]
         for i in range(N_CABLES):
-            for p in cable_points_reference(i):
+            for p in cable_points_reference(i, offset):
                 e, w = barycentric(nodes, tets, p)
                 pn.append(tets[e])
                 pw.append(w)

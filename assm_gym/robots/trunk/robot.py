@@ -43,8 +43,9 @@ from scipy import sparse
 from scipy.sparse.linalg import splu
 
 from ..base import Robot, SimulationDiverged
+from ..params import Parameter
 from . import fem
-from .cables import N_CABLES, Cables
+from .cables import CABLE_OFFSET, N_CABLES, Cables
 from .mesh import TrunkMesh, build_mesh, tet_quality
 
 _REST_CACHE: dict = {}
@@ -79,6 +80,13 @@ class Trunk(Robot):
             volumetric locking that nu = 0.45 causes in this structured mesh;
             ``"tet"`` evaluates it per tet, as plain linear tets do (stiffer and
             faster: the band is one layer of nodes).
+        physical: physical parameters by name (:meth:`physical_parameters`: ``E``
+            [kPa], ``nu``, ``rho`` [kg/m^3], ``damping`` (a scale of C), ``cable_offset``
+            [mm]), overriding ``E``, ``nu``, ``mass`` and scaling ``rayleigh``.
+
+    The tip (:meth:`tip`) is measured from the rest tip of the trunk as built (before
+    ``physical``): a fixed point of the world frame, so a softer or heavier trunk set
+    by :meth:`set_physical` rests with its tip lower, as a real one would.
     """
 
     name = "trunk"
@@ -95,7 +103,8 @@ class Trunk(Robot):
                  dt: float = 0.01, polar_iters: int = 2,
                  mesh: TrunkMesh | None = None, volumetric: str = "prism",
                  lumping: str = "uniform",
-                 barrier: tuple[float, float | None] | None = (0.5, None)) -> None:
+                 barrier: tuple[float, float | None] | None = (0.5, None),
+                 physical: dict | None = None) -> None:
         super().__init__()
         if dt <= 0 or E <= 0 or not 0 <= nu < 0.5 or mass <= 0 or polar_iters < 1:
             raise ValueError("need dt > 0, E > 0, 0 <= nu < 0.5, mass > 0, polar_iters >= 1")
@@ -182,7 +191,67 @@ class Trunk(Robot):
         self.q[:, 0] = 1.0
         self.timing = None          # set to a dict to accumulate per-phase seconds
         self._rest = self._rest_state()
+        # the physical parameters as built (their table: physical_parameters)
+        self._volume = float(vol_all.sum())                      # [mm^3]
+        self._built = dict(E=float(E), nu=float(nu), mass=float(mass),
+                           rayleigh=(self.alpha, self.beta), kappa=barrier and barrier[1],
+                           m_node=self.m_node.copy())
+        self._physical = {"E": float(E), "nu": float(nu), "rho": self._rho(mass),
+                          "damping": 1.0, "cable_offset": CABLE_OFFSET}
+        n = self.tip_node
+        self._tip_origin = self._rest[3 * n:3 * n + 3].copy()    # the tip's world origin
         self.reset()
+        if physical:
+            self.set_physical(physical)
+
+    # -- physical parameters ----------------------------------------------------------
+    def _rho(self, mass: float) -> float:
+        """The density [kg/m^3] of a trunk of ``mass`` [kg] on this mesh's volume."""
+        return mass / (self._volume * 1e-9)
+
+    def physical_parameters(self) -> dict:
+        """``E`` [kPa], ``nu``, ``rho`` [kg/m^3], ``damping`` (the scale of the Rayleigh
+        damping C = damping (a M + b K_w)), ``cable_offset`` [mm] (every cable's distance
+        from the axis at the base; the points below scale with it). Valid: E and rho from
+        a quarter to four times nominal, nu 0.3 .. 0.48 (the B-bar relieves locking up to
+        there), damping 0 .. 5, the offset 5 .. 10.5 mm (above 10.65 mm a cable point
+        leaves a notch flank's surface)."""
+        rho = self._rho(0.042)
+        return {p.name: p for p in (
+            Parameter("E", 450.0, "kPa", 112.5, 1800.0, "Young's modulus"),
+            Parameter("nu", 0.45, "-", 0.3, 0.48, "Poisson's ratio"),
+            Parameter("rho", rho, "kg/m^3", 0.25 * rho, 4.0 * rho,
+                      "density (nominal: 42 g on the mesh's volume)"),
+            Parameter("damping", 1.0, "-", 0.0, 5.0,
+                      "scale of the Rayleigh damping (a, b) = (0.1 1/s, 0.1 s)"),
+            Parameter("cable_offset", CABLE_OFFSET, "mm", 5.0, 10.5,
+                      "the cables' distance from the axis at the base"),
+        )}
+
+    def _apply_physical(self, values: dict) -> None:
+        """Rebuild what the values change: the Lame constants and the barrier's bulk
+        modulus (arguments of the numba passes, so nothing recompiles), the lumped masses
+        and gravity, the Rayleigh coefficients, the cable embedding; then the rest state
+        (one Newton solve with load stepping, ~0.2 s, cached per parameter set)."""
+        self._physical.update(values)
+        p, b = self._physical, self._built
+        E, nu = p["E"], p["nu"]
+        self.mu, self.lam = fem.lame(E, nu)
+        self._lam_t = self.lam if self.volumetric == "tet" else 0.0
+        if self.kappa != 0.0 and b["kappa"] is None:
+            self.kappa = E / (3 * (1 - 2 * nu))
+        mass = b["mass"] if p["rho"] == self._rho(b["mass"]) else p["rho"] * self._volume * 1e-9
+        self.m_node = b["m_node"] * (mass / b["mass"])
+        gravity = self.params["gravity"]
+        self.f_grav = np.zeros((self.n_nodes, 3))
+        self.f_grav[:, 2] = -gravity * self.m_node
+        self.m_free = np.repeat(self.m_node[self.n_fixed:], 3)
+        self.alpha, self.beta = (p["damping"] * c for c in b["rayleigh"])
+        if "cable_offset" in values:
+            self.cables = Cables(self.mesh.nodes, self.mesh.tets, p["cable_offset"])
+        self.params.update(E=E, nu=nu, mass=mass, rayleigh=(self.alpha, self.beta),
+                           barrier=(self.J0, self.kappa), cable_offset=p["cable_offset"])
+        self._rest = self._rest_state()
 
     # -- forces --------------------------------------------------------------------
     def _exact_rotations(self, x: np.ndarray, q: np.ndarray) -> float:
@@ -441,9 +510,9 @@ class Trunk(Robot):
         return splu(K).solve(self.input_matrix(state))[rows]
 
     def tip(self) -> np.ndarray:
-        """Tip displacement from the gravity rest state [mm], z up."""
-        n = self.tip_node
-        return self.x[n] - self._rest[3 * n:3 * n + 3]
+        """Tip displacement from the gravity rest state of the trunk as built [mm], z up
+        (with :meth:`set_physical`'s parameters the rest tip moves off 0)."""
+        return self.x[self.tip_node] - self._tip_origin
 
     def tip_position(self) -> np.ndarray:
         """Absolute tip position in the world frame [mm] (base at the origin)."""
