@@ -41,6 +41,8 @@ class EpisodeResult:
         n_clipped: input components the env clipped over the episode.
         diverged: whether the simulation blew up (the episode then ended early).
         metrics: every score of :func:`assm_gym.metrics.tracking_metrics` plus timings.
+        physical: the robot's physical parameters in the episode (``info["physical"]``:
+            the drawn ones with an env's ``randomize``), name -> value in its unit.
     """
 
     controller: str
@@ -58,6 +60,7 @@ class EpisodeResult:
     diverged: bool
     privileged: bool
     metrics: dict = field(default_factory=dict)
+    physical: dict = field(default_factory=dict)
 
     @property
     def solve_ms(self) -> SolveTimes:
@@ -100,6 +103,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
         env = gym.make(env, **(env_kwargs or {}))
     try:
         obs, info = env.reset(seed=seed, options=options)
+        physical = info.get("physical", {})
         spec = EpisodeSpec.from_env(env, controller.privileged)
         controller.reset(spec)
         tips, observed, targets = [info["tip"]], [info["observed_tip"]], [info["target"]]
@@ -127,7 +131,8 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
             task=unwrapped.task,
             t=np.asarray(times), tips=np.asarray(tips), observed=np.asarray(observed),
             targets=np.asarray(targets), inputs=np.asarray(inputs), solve_s=np.asarray(solve),
-            n_clipped=n_clipped, diverged=diverged, privileged=controller.privileged)
+            n_clipped=n_clipped, diverged=diverged, privileged=controller.privileged,
+            physical=dict(physical))
         result.metrics = {
             **metrics.tracking_metrics(result.t, result.tips, result.targets, unwrapped.task,
                                        unwrapped.tube_radius, unwrapped.robot.length_scale),

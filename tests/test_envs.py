@@ -113,7 +113,7 @@ def test_bad_actions(env_id):
 
 def test_unknown_options_and_keywords_are_listed():
     env = gym.make(IDS[0])
-    with pytest.raises(ValueError, match="valid: \\['task'\\]"):
+    with pytest.raises(ValueError, match="valid: \\['task', 'robot_seed'\\]"):
         env.reset(options={"tsk": "figure8"})
     with pytest.raises(KeyError, match="valid tasks"):
         env.reset(options={"task": "no-such-task"})

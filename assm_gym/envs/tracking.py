@@ -8,9 +8,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..robots import Robot, SimulationDiverged, make_robot
+from ..robots.params import Randomizer
 from ..tasks import Task, make_task
 
-_OPTIONS = ("task",)
+_OPTIONS = ("task", "robot_seed")
 
 
 class TrackingEnv(gym.Env):
@@ -47,6 +48,16 @@ class TrackingEnv(gym.Env):
             tube radius is widened by the bound when it is on.
         preview: offsets, in control steps, of the future targets observed.
         render_mode: ``None`` or ``"rgb_array"``.
+        randomize: the robot's physical parameters drawn per episode
+            (:mod:`assm_gym.robots.params`): ``{name: spec}`` with a relative half-width
+            of a uniform draw about the robot's own value (``{"E": 0.2}``: +-20%), a
+            ``(low, high)`` pair in the parameter's unit, a distribution with ``rvs`` or a
+            callable of an rng. Drawn at every reset from the reset seed (or
+            ``options["robot_seed"]``, an int or a tuple of ints) through a stream of its
+            own, so the same seed gives the same robot, and the same track and feedback
+            noise as without ``randomize``; a reset without a seed draws the next robot of
+            the last seed's stream. ``info["physical"]`` holds every parameter's value in
+            the episode. ``None`` (default): the robot as built, untouched.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -54,11 +65,11 @@ class TrackingEnv(gym.Env):
     def __init__(self, robot: str | Robot, task: str | Task, *, robot_kwargs: dict | None = None,
                  task_kwargs: dict | None = None, feedback_noise: float = 0.0,
                  preview: tuple[int, ...] = (1, 2, 5, 10, 20), render_mode: str | None = None,
-                 **unknown) -> None:
+                 randomize: dict | None = None, **unknown) -> None:
         if unknown:
             raise TypeError(f"unknown TrackingEnv keyword(s) {sorted(unknown)}; valid: "
                             "robot, task, robot_kwargs, task_kwargs, feedback_noise, "
-                            "preview, render_mode")
+                            "preview, render_mode, randomize")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not (math.isfinite(feedback_noise) and feedback_noise >= 0):
@@ -66,6 +77,10 @@ class TrackingEnv(gym.Env):
         self.robot = robot if isinstance(robot, Robot) else make_robot(robot, **(robot_kwargs or {}))
         self.task_template = task if isinstance(task, Task) else make_task(task, **(task_kwargs or {}))
         self.task_template.check_robot(self.robot)
+        self.randomizer = Randomizer(self.robot, randomize)
+        self._robot_seed: tuple | None = None     # (seed,) of the last seeded reset
+        self._n_unseeded = 0
+        self._physical = self.robot.physical
         self.task = self.task_template
         self.feedback_noise = float(feedback_noise)
         self.preview = tuple(int(k) for k in preview)
@@ -113,6 +128,9 @@ class TrackingEnv(gym.Env):
         if task.randomized and "task" not in options:
             task = task.with_seed(int(self.np_random.integers(2 ** 31)))
         task.check_robot(self.robot)
+        if self.randomizer:
+            self.robot.set_physical(self.randomizer.draw(self._next_robot_seed(seed, options)))
+            self._physical = self.robot.physical
         self.task = task
         # the scored workspace axes (a planar track ignores z in its tube and reward)
         self._axes = slice(None) if task.scored_axes is None else list(task.scored_axes)
@@ -162,6 +180,26 @@ class TrackingEnv(gym.Env):
             self._renderer = None
 
     # -- internals -------------------------------------------------------------------------
+    def _next_robot_seed(self, seed, options: dict) -> tuple:
+        """The seed of this episode's robot draw: ``options["robot_seed"]``, else the reset
+        seed, else the last one's stream continued (from OS entropy if never seeded)."""
+        if options.get("robot_seed") is not None:
+            rs = options["robot_seed"]
+            return tuple(int(s) for s in (rs if isinstance(rs, (tuple, list)) else (rs,)))
+        if seed is not None:
+            self._robot_seed, self._n_unseeded = (int(seed),), 0
+            return self._robot_seed
+        if self._robot_seed is None:
+            self._robot_seed = (int(np.random.SeedSequence().entropy % 2 ** 63),)
+            return self._robot_seed
+        self._n_unseeded += 1
+        return self._robot_seed + (self._n_unseeded,)
+
+    @property
+    def physical(self) -> dict:
+        """The robot's physical parameters in the current episode (a copy)."""
+        return dict(self._physical)
+
     @property
     def time(self) -> float:
         return self._k * self.dt
@@ -206,4 +244,5 @@ class TrackingEnv(gym.Env):
             "n_clipped": n_clipped,                  # input components clipped this step
             "clipped_total": self._clipped_total,
             "diverged": diverged,
+            "physical": dict(self._physical),        # the robot's parameters in the episode
         }

@@ -63,7 +63,7 @@ class Parameter:
             raise ValueError(f"{robot}: parameter {self.name!r} must be a number in "
                              f"[{self.low:g}, {self.high:g}] {self.unit}, got {value!r}") from None
         if not math.isfinite(v) or not self.low <= v <= self.high:
-            raise ValueError(f"{robot}: parameter {self.name!r} = {v!r} {self.unit} is outside "
+            raise ValueError(f"{robot}: parameter {self.name!r} = {v:g} {self.unit} is outside "
                              f"its valid range [{self.low:g}, {self.high:g}] {self.unit}")
         return v
 
@@ -98,6 +98,25 @@ def robot_seed_sequence(seed) -> np.random.SeedSequence:
     return np.random.SeedSequence(entropy + [_DRAW_TAG])
 
 
+@dataclass(frozen=True)
+class _Uniform:
+    """A uniform draw in [low, high] (picklable, unlike a lambda: envs are pickled)."""
+    low: float
+    high: float
+
+    def __call__(self, rng) -> float:
+        return self.low + (self.high - self.low) * rng.random()
+
+
+@dataclass(frozen=True)
+class _Rvs:
+    """A draw of a distribution object with ``rvs(random_state=rng)``."""
+    dist: object
+
+    def __call__(self, rng) -> float:
+        return self.dist.rvs(random_state=rng)
+
+
 def parse_randomize(robot: str, table: Mapping[str, Parameter], spec: Mapping | None,
                     base: Mapping[str, float]) -> dict[str, Callable]:
     """The samplers of a ``randomize`` spec (module docstring): name -> ``f(rng) -> value``,
@@ -119,7 +138,7 @@ def parse_randomize(robot: str, table: Mapping[str, Parameter], spec: Mapping | 
             continue
         p, s = table[name], spec[name]
         if hasattr(s, "rvs"):
-            out[name] = (lambda rng, s=s: s.rvs(random_state=rng))
+            out[name] = _Rvs(s)
             continue
         if callable(s):
             out[name] = s
@@ -145,7 +164,7 @@ def parse_randomize(robot: str, table: Mapping[str, Parameter], spec: Mapping | 
             raise ValueError(f"{robot}: randomize[{name!r}]: {what} leaves the valid range "
                              f"[{p.low:g}, {p.high:g}] {p.unit} of {name!r}; valid: "
                              f"{describe(table)}")
-        out[name] = (lambda rng, lo=lo, hi=hi: lo + (hi - lo) * rng.random())
+        out[name] = _Uniform(lo, hi)
     return out
 
 

@@ -114,8 +114,10 @@ class ElasticArm(Robot):
     def physical_parameters(self) -> dict:
         """``E``, ``rho``, ``radius``, ``damping``: nominal the arm's ``spec``; valid from
         a quarter to four times the nominal E and rho (the substep follows them), half
-        to twice the radius (r / L <= 0.1 keeps the short arm a slender rod), zero to
-        five times the nominal dissipation."""
+        to twice the radius (r / L <= 0.1 keeps the short arm a slender rod), 0.3 to
+        five times the nominal dissipation (the measured substep limit holds for the
+        damped rod: under bang-bang couples at the bound 0.9 of it stays stable down to
+        0.3 of the nominal damping, not at 0.1; docs/robots.md)."""
         sp = self._nominal_spec
         return {p.name: p for p in (
             Parameter("E", sp.youngs_modulus, "Pa", 0.25 * sp.youngs_modulus,
@@ -124,7 +126,8 @@ class ElasticArm(Robot):
                       "density"),
             Parameter("radius", sp.radius, "m", 0.5 * sp.radius, 2.0 * sp.radius,
                       "cross-section radius"),
-            Parameter("damping", sp.dissipation, "kg/(m s)", 0.0, 5.0 * sp.dissipation,
+            Parameter("damping", sp.dissipation, "kg/(m s)", 0.3 * sp.dissipation,
+                      5.0 * sp.dissipation,
                       "dissipation per unit length nu (force nu v, couple nu omega)"),
         )}
 
@@ -391,18 +394,20 @@ class LongArm(ElasticArm):
     length_scale = LONG_ARM.length
 
 
-def free_vibration(cls: type[ElasticArm], n_elem: int, periods: float) -> tuple[np.ndarray, np.ndarray]:
+def free_vibration(cls: type[ElasticArm], n_elem: int, periods: float,
+                   physical: dict | None = None, damping: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Times [s] and tips [m] of the undamped arm released from a small static bend.
 
     The bend is the damped arm's equilibrium under equal binormal couples of 5% of
     the paper's bound (``spec.seed_torque_limit``) split over the points (the tip-force-like shape, close to mode 1); the
     series covers ``periods`` Euler-Bernoulli periods. Used to check the first bending
-    frequency against beam theory.
+    frequency against beam theory. ``physical``: the arm's physical parameters (both
+    arms); ``damping=True`` releases the damped arm instead (its decay).
     """
-    damped = cls(n_elem=n_elem)
+    damped = cls(n_elem=n_elem, physical=physical)
     u = np.zeros(damped.n_u)
     u[1::2] = 0.05 * damped.spec.seed_torque_limit / damped.n_points
-    arm = cls(n_elem=n_elem, damping=False)
+    arm = cls(n_elem=n_elem, damping=damping, physical=physical)
     arm.state = damped.equilibrium(u)
     n = int(periods / arm.spec.euler_bernoulli_frequency() / arm.dt)
     tips = np.empty((n + 1, 3))

@@ -250,7 +250,10 @@ class Trunk(Robot):
         if "cable_offset" in values:
             self.cables = Cables(self.mesh.nodes, self.mesh.tets, p["cable_offset"])
         self.params.update(E=E, nu=nu, mass=mass, rayleigh=(self.alpha, self.beta),
-                           barrier=(self.J0, self.kappa), cable_offset=p["cable_offset"])
+                           barrier=(self.J0, self.kappa))
+        self.params.pop("cable_offset", None)    # keyed only off nominal: the built rest is found again
+        if p["cable_offset"] != CABLE_OFFSET:
+            self.params["cable_offset"] = p["cable_offset"]
         self._rest = self._rest_state()
 
     # -- forces --------------------------------------------------------------------
