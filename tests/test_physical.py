@@ -258,7 +258,7 @@ def test_arm_static_deflection_scales_with_1_over_E_r4(cls):
     assert cls(physical={"E": 1.25 * E0}).static_tip(u)[0] == pytest.approx(d0 / 1.25, rel=1e-3)
     assert cls(physical={"radius": 1.1 * r0}).static_tip(u)[0] == pytest.approx(
         d0 / 1.1 ** 4, rel=1e-3)
-    assert cls(physical={"rho": 2000.0, "damping": 1.0}).static_tip(u)[0] == pytest.approx(d0, rel=1e-9)
+    assert cls(physical={"rho": 2000.0, "damping": 2 * cls.spec.dissipation}).static_tip(u)[0] == pytest.approx(d0, rel=1e-9)
 
 
 def test_short_arm_damping_reaches_the_damper_and_the_decay():
