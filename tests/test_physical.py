@@ -349,3 +349,27 @@ def test_trunk_bending_pair_scales_with_sqrt_E_and_damping():
     t.set_physical(E=450.0, damping=1.3)
     ev2 = t.linear_spectrum(k=2, sigma=6j)
     assert ev2.real.mean() / ev0.real.mean() == pytest.approx(1.3, rel=0.02)
+
+
+# ------------------------------------------- the default is today's physics, bit for bit
+@pytest.mark.parametrize("name, env_id, seed, noise, rel", [
+    ("koopman-lqr", "assm_gym/DoublePendulum-Track-v0", 0, "none", 0.0),
+    ("koopman-lqr", "assm_gym/Trunk-Figure8-v0", 0, "none", 0.0),
+    # the arms' last bits depend on numpy's SIMD pow in the damper (tests/test_arms.py)
+    ("koopman-lqr", "assm_gym/ShortArm-Trifolium-v0", 2, "paper", 1e-12)])
+def test_default_envs_reproduce_the_committed_reference(name, env_id, seed, noise, rel):
+    """No ``randomize``: the episodes of leaderboard/reference/full/episodes.csv again."""
+    import csv
+    from pathlib import Path
+    from controllers import run_episode
+    from leaderboard.entries import ENTRIES, NOISE
+    path = Path(__file__).resolve().parent.parent / "leaderboard/reference/full/episodes.csv"
+    ref = next(float(r["ise"]) for r in csv.DictReader(path.open())
+               if (r["controller"], r["env_id"], r["seed"], r["noise"]) == (name, env_id, str(seed), noise))
+    bound = NOISE[env_id] if noise == "paper" else 0.0
+    res = run_episode(ENTRIES[name].factory(env_id), env_id, seed=seed,
+                      env_kwargs={"feedback_noise": bound})
+    assert res.metrics["ise"] == pytest.approx(ref, rel=rel, abs=0.0)
+    from assm_gym.envs.registry import ENVS
+    robot = ENVS[env_id.split("/")[1]][0]
+    assert res.physical == make_robot(robot).physical      # recorded: the nominal robot

@@ -28,7 +28,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 __all__ = ["Parameter", "Randomizer", "check_physical", "describe", "parse_randomize",
-           "robot_seed_sequence"]
+           "parse_randomize_text", "robot_seed_sequence"]
 
 # mixed into the seed of the parameter draws, so that they never share a stream with the
 # env's own draws (tracks, feedback noise): a randomised env keeps the nominal env's
@@ -165,6 +165,24 @@ def parse_randomize(robot: str, table: Mapping[str, Parameter], spec: Mapping | 
                              f"[{p.low:g}, {p.high:g}] {p.unit} of {name!r}; valid: "
                              f"{describe(table)}")
         out[name] = _Uniform(lo, hi)
+    return out
+
+
+def parse_randomize_text(text: str) -> dict:
+    """``"E=0.2,damping=0.3"`` -> ``{"E": 0.2, "damping": 0.3}`` (relative half-widths);
+    ``"E=9e6:11e6"`` gives the range (9e6, 11e6). For command lines (``assm-train
+    --randomize``, ``benchmarks/env_speed.py``); the names are checked by the robot."""
+    out: dict = {}
+    for item in filter(None, (t.strip() for t in str(text).split(","))):
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            lo, colon, hi = value.partition(":")
+            out[name.strip()] = (float(lo), float(hi)) if colon else float(value)
+        except ValueError:
+            raise ValueError(f"cannot read {item!r} of --randomize {text!r}: give NAME=HALFWIDTH "
+                             "or NAME=LOW:HIGH, comma-separated, e.g. E=0.2,damping=0.3") from None
     return out
 
 
