@@ -19,7 +19,7 @@ from tqdm import tqdm
 import assm_gym  # noqa: F401  (registers the env ids)
 from controllers.mpc import env_family
 
-from . import backends, reference
+from . import backends, mismatch, reference
 from .cache import EpisodeCache, atomic_write, code_version, episode_key
 from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, QUICK_ENVS, QUICK_SEEDS,
                       RANDOM_ENVS, default_envs, generalisation_envs, robots_of)
@@ -46,6 +46,9 @@ def _parser() -> argparse.ArgumentParser:
     mode.add_argument("--generalisation", action="store_true",
                       help=f"the generalisation grid alone: seeds {GENERALISATION_SPAN} of "
                            "each robot's random-target env")
+    mode.add_argument("--mismatch", action="store_true",
+                      help="the mismatch condition alone: every entry on every track on "
+                           "drawn robots (part of --full)")
     p.add_argument("--envs", nargs="+", metavar="ID",
                    help="env ids, with or without the 'assm_gym/' prefix (default: the mode's)")
     p.add_argument("--controllers", nargs="+", metavar="NAME",
@@ -55,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="episode seeds, >= 0 (default: the mode's; neither mode: 0)")
     p.add_argument("--noise", nargs="+", choices=NOISE_LEVELS, default=list(NOISE_LEVELS),
                    help="feedback-noise levels (default: both)")
+    p.add_argument("--draws", type=int, default=mismatch.DRAWS, metavar="K",
+                   help="robots drawn per track and seed in the mismatch condition (--full, "
+                        f"--mismatch; default: {mismatch.DRAWS})")
     p.add_argument("--max-steps", type=int, metavar="N",
                    help="truncate every episode after N control steps (smoke runs; "
                         "the scores then cover the first N steps only; default: none)")
@@ -132,10 +138,24 @@ def _plan(args, entries) -> list[tuple[list[str], list[int]]]:
         parts = [(tracks, list(FULL_SEEDS)), (gens, list(GENERALISATION_SEEDS))]
     elif args.generalisation:
         parts = [(envs or generalisation_envs(entries), list(GENERALISATION_SEEDS))]
+    elif args.mismatch:
+        return []                                   # its jobs: _mismatch_jobs
     else:
         parts = [(envs or default_envs(entries), [0])]
     seeds = list(dict.fromkeys(args.seeds)) if args.seeds else None
     return [(e, seeds or s) for e, s in parts if e]
+
+
+def _mismatch_jobs(args, entries) -> list:
+    """The mismatch condition's episodes (--full and --mismatch; :mod:`leaderboard.mismatch`),
+    with the nominal ones its ratios need (--mismatch: the tracks' first seed)."""
+    if not (args.full or args.mismatch):
+        return []
+    randoms = set(RANDOM_ENVS.values())
+    tracks = [e for e in args.envs if e not in randoms] if args.envs else default_envs(entries)
+    seeds = list(dict.fromkeys(args.seeds)) if args.seeds else list(FULL_SEEDS)
+    jobs = mismatch.jobs(entries, tracks, seeds, args.draws, args.max_steps)
+    return jobs + (mismatch.nominal_jobs(jobs) if args.mismatch else [])
 
 
 def _check_pairs(parser, entries, envs) -> list[str]:
@@ -177,6 +197,8 @@ def _arguments(argv):
         parser.error(f"seeds must be >= 0, got {args.seeds}")
     if args.n_jobs == 0 or args.n_jobs < -1:
         parser.error(f"--n-jobs must be >= 1 (or -1 for all cores), got {args.n_jobs}")
+    if args.draws < 1:
+        parser.error(f"--draws must be >= 1, got {args.draws}")
     if args.max_steps is not None and args.max_steps < 1:
         parser.error(f"--max-steps must be >= 1, got {args.max_steps}")
     if not args.rtol >= 0:
@@ -210,6 +232,7 @@ def _arguments(argv):
     jobs, plan = [], _plan(args, entries)
     for envs, seeds in plan:
         jobs += build_jobs(entries, envs, seeds, args.noise, args.max_steps)
+    jobs += _mismatch_jobs(args, entries)
     jobs = list(dict.fromkeys(jobs))
     if not jobs:
         envs = [e.split("/")[-1] for part, _ in plan for e in part]
@@ -235,8 +258,8 @@ def _arguments(argv):
 def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=None,
              retry_failed=False) -> list[dict]:
     """Every job's record, from the cache or run (and stored as soon as it finishes)."""
-    keyed = [replace(j, key=episode_key(j.entry, j.env_id, j.seed, j.noise_bound,
-                                        {"max_steps": j.max_steps})) for j in jobs]
+    keyed = [replace(j, key=episode_key(j.entry, j.env_id, j.seed, j.noise_bound, j.options))
+             for j in jobs]
     records: dict[str, dict] = {}
     for job in keyed:
         record = cache.get(job)

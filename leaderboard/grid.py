@@ -27,7 +27,8 @@ NOISE_LEVELS = ("none", "paper")
 class Job:
     """One episode to run. ``noise`` is the label, ``noise_bound`` the env's
     ``feedback_noise`` [workspace units]; ``max_steps`` truncates the episode (None: the
-    task's duration)."""
+    task's duration). A mismatch episode (:mod:`leaderboard.mismatch`) has the env's
+    ``randomize`` as sorted (name, half-width) pairs and the draw's ``robot_seed``."""
 
     entry: Entry
     env_id: str
@@ -36,6 +37,16 @@ class Job:
     noise_bound: float
     max_steps: int | None = None
     key: str = field(default="", compare=False)
+    randomize: tuple = ()
+    robot_seed: tuple = ()
+
+    @property
+    def options(self) -> dict:
+        """The episode options of its cache key: ``max_steps`` (and the draw, for a
+        mismatch episode; nominal keys are unchanged)."""
+        extra = ({"randomize": [list(p) for p in self.randomize], "robot_seed": list(self.robot_seed)}
+                 if self.randomize else {})
+        return {"max_steps": self.max_steps, **extra}
 
     @property
     def label(self) -> str:
@@ -97,12 +108,17 @@ def run_job(job: Job) -> dict:
     env_kwargs = {"feedback_noise": job.noise_bound}
     if job.max_steps is not None:
         env_kwargs["max_episode_steps"] = job.max_steps
+    options = None
+    if job.randomize:
+        env_kwargs["randomize"] = dict(job.randomize)
+        options = {"robot_seed": job.robot_seed}
     try:
         controller = job.entry.factory(job.env_id)
         if bool(controller.privileged) != job.entry.privileged:
             raise ValueError(f"the entry says privileged={job.entry.privileged} but the "
                              f"controller has privileged={controller.privileged}")
-        result = run_episode(controller, job.env_id, seed=job.seed, env_kwargs=env_kwargs)
+        result = run_episode(controller, job.env_id, seed=job.seed, env_kwargs=env_kwargs,
+                             options=options)
     except Exception as exc:  # the grid completes; the row says what went wrong
         row.update(status="error", error=f"{type(exc).__name__}: {exc}"[:500],
                    wall_s=time.perf_counter() - start)
@@ -111,6 +127,8 @@ def run_job(job: Job) -> dict:
     row.update({k: (float(v) if isinstance(v, (int, float, np.number, np.bool_)) else v)
                 for k, v in result.metrics.items()})
     row["steps"] = len(result.inputs)
+    if job.randomize:        # the drawn robot (numeric: episodes.csv's extra columns)
+        row.update({f"physical_{k}": float(v) for k, v in result.physical.items()})
     row["wall_s"] = time.perf_counter() - start
     if result.diverged:
         row.update(status="diverged", error="the simulation diverged")

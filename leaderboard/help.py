@@ -7,8 +7,9 @@ import textwrap
 from . import reference
 from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, NOISE, QUICK_ENVS, QUICK_SEEDS,
                       RANDOM_ENVS)
+from .mismatch import DRAWS, RANGES
 
-MODES = ("quick", "full", "generalisation")
+MODES = ("quick", "full", "generalisation", "mismatch")
 
 _QUICK = textwrap.fill(", ".join(e.split("/")[-1] for e in QUICK_ENVS), 76,
                        break_on_hyphens=False, initial_indent=" " * 19, subsequent_indent=" " * 19)
@@ -16,6 +17,8 @@ _RANDOM = textwrap.fill(", ".join(e.split("/")[-1] for e in RANDOM_ENVS.values()
                         break_on_hyphens=False, initial_indent=" " * 19,
                         subsequent_indent=" " * 19)
 _COMPARED = ", ".join(reference.COMPARED)
+_RANGES = "\n".join(" " * 19 + f"{robot}: " + ", ".join(f"{k} +-{v:g}" for k, v in r.items())
+                    for robot, r in RANGES.items())
 GENERALISATION_SPAN = f"{GENERALISATION_SEEDS[0]}-{GENERALISATION_SEEDS[-1]}"
 EPILOG = f"""\
 modes:
@@ -29,6 +32,11 @@ modes:
                    robot's random-target env
 {_RANDOM}
                    where it runs on a track of that robot of the same task family
+  --mismatch       the mismatch condition alone: every entry on every track, models
+                   learned on the nominal robot, on --draws robots (default {DRAWS}) drawn
+                   per track from the robot's default ranges (relative half-widths):
+{_RANGES}
+                   with the nominal episodes the ratios need; part of --full
   neither          --envs (default: every track an entry runs on) x --seeds (default 0)
   --envs/--controllers/--seeds given with a mode override the mode's choice. Without
   noise a fixed track gives the same episode for every seed: it runs its first seed

@@ -12,7 +12,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from . import plots, reports
+from . import mismatch, plots, reports
 from .cache import atomic_write
 from .entries import ENTRIES, RANDOM_ENVS
 
@@ -74,13 +74,19 @@ def _figures(records, rows, cells) -> tuple[dict[str, bytes], dict[str, list[tup
 def build_outputs(records: list[dict], header: str = "") -> dict[str, bytes]:
     """episodes.csv, leaderboard.csv, leaderboard.md and figures/*.png of ``records``."""
     rows = reports.add_relative_ise([dict(r["row"]) for r in records])
-    cells = reports.aggregate(rows)
-    files, links = _figures(records, rows, cells)
+    nominal, _ = mismatch.split(rows)        # the mismatch condition: its own section
+    cells = reports.aggregate(nominal)
+    files, links = _figures([r for r in records if not mismatch.is_mismatch(r["row"]["noise"])],
+                            nominal, cells)
     units = {r["row"]["env_id"]: r["task"].units for r in records if r["task"] is not None}
+    palette = plots.colors((r["row"]["controller"] for r in records), known=ENTRIES)
+    extra, section = mismatch.outputs(rows, units, palette)
+    files.update(extra)
     files["episodes.csv"] = reports.to_csv(rows, reports.episode_columns(rows)).encode()
     files["leaderboard.csv"] = reports.to_csv(cells, reports.cell_columns(cells)).encode()
-    files[MARKER] = reports.to_markdown(cells, units, links, header,
-                                        generalisation=RANDOM_ENVS.values()).encode()
+    files[MARKER] = (reports.to_markdown(cells, units, links, header,
+                                         generalisation=RANDOM_ENVS.values())
+                     + ("\n" + section if section else "")).encode()
     return files
 
 

@@ -26,7 +26,8 @@ import numpy as np
 REFERENCE = Path(__file__).resolve().parent / "reference"
 #: mode -> the reference folder its runs compare with (a --generalisation or custom run's
 #: episodes are a subset of the full grid's)
-FOLDERS = {"quick": "quick", "full": "full", "generalisation": "full", "custom": "full"}
+FOLDERS = {"quick": "quick", "full": "full", "generalisation": "full", "custom": "full",
+           "mismatch": "full"}
 #: episode scores compared (the relative ISEs follow from the ISE)
 COMPARED = ("ise", "max_violation", "tube_fraction", "completed")
 DEFAULT_RTOL = 0.01
