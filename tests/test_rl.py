@@ -177,3 +177,32 @@ def test_training_wrappers():
     assert np.linalg.norm(obs[16:]) > 1.0                     # a moving tip has a velocity
     with pytest.raises(ValueError):
         wrap_for_training(gym.make("assm_gym/DoublePendulum-Random-v0"), 0.1, 0.0, 0.98)
+
+
+def test_training_under_drawn_robots_is_recorded_and_resumes_only_the_same_way(tmp_path):
+    """assm-train --randomize: the training envs and the held-out evaluation draw their
+    robots (relative half-widths), the card and the checkpoint record the spec, and a
+    resume with another spec is refused; a bad spec fails before any training."""
+    from baselines.rl.cli import main as cli_main
+    from baselines.rl.envs import make_training_venv
+    from baselines.rl.train import RunRefused
+    spec = {"m1": 0.1, "damping": 0.3}
+    kw = dict(seed=3, hyper=TINY, subprocess=False, eval_seeds=(10 ** 6,),
+              env_kwargs={**SHORT, "randomize": spec})
+    Trainer("pendulum", tmp_path, **kw).run(400, eval_every=400, checkpoint_every=400,
+                                            progress=False)
+    card = json.loads((tmp_path / "final.json").read_text())
+    assert card["randomize"] == spec and card["env_kwargs"]["randomize"] == spec
+    assert json.loads((tmp_path / "checkpoint" / "state.json").read_text())["randomize"] == spec
+    venv = make_training_venv("DoublePendulum-Random-v0", 2, 0, 1.0, -10.0, 0.99, False,
+                              {"randomize": spec})
+    venv.reset()
+    drawn = [p["m1"] for p in venv.get_attr("physical")]
+    assert len(set(drawn)) == 2 and all(0.9 <= m <= 1.1 for m in drawn)
+    other = dict(kw, env_kwargs={**SHORT, "randomize": {"m1": 0.2}})
+    with pytest.raises(RunRefused, match="randomize"):
+        Trainer("pendulum", tmp_path, **other).run(800, resume=True, eval_every=400,
+                                                   checkpoint_every=400, progress=False)
+    for bad in ("m1", "mass=0.1", "m1=0.95"):
+        with pytest.raises(SystemExit):
+            cli_main(["pendulum", "--randomize", bad, "--run-dir", str(tmp_path / "x")])

@@ -122,6 +122,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "and plot its curve in benchmarks/figures; with --resume and no "
                         "--steps, ship the finished run without training (default: ship "
                         "nothing)")
+    p.add_argument("--randomize", default=None, metavar="SPEC",
+                   help="train (and evaluate on the held-out tracks) under robots drawn per "
+                        "episode: relative half-widths of the physical parameters, e.g. "
+                        "E=0.2,damping=0.3 (NAME=LOW:HIGH for a range; names and valid ranges: "
+                        "docs/robots.md); recorded on the card (default: the nominal robot)")
     p.add_argument("--seed-runs", nargs="+", default=None, metavar="RUN_DIR",
                    help="with --ship: run folders of other seeds, trained the same way; the "
                         "card records the spread of the best held-out ISE over all the seeds "
@@ -152,11 +157,20 @@ def main(argv=None) -> None:
         dst = ship(run_dir, robot, a.ship, a.seed_runs)
         print(f"shipped={dst}\ncurve={training_curve(dst.with_suffix('.json'))}")
         return
+    env_kwargs = {}
+    if a.randomize:
+        import gymnasium as gym
+        from assm_gym.robots.params import parse_randomize_text
+        try:
+            env_kwargs["randomize"] = parse_randomize_text(a.randomize)
+            gym.make(f"assm_gym:assm_gym/{ROBOTS[robot][0]}", **env_kwargs).close()   # checked now
+        except (ValueError, TypeError) as e:
+            p.error(f"--randomize: {e}")
     steps = a.steps or PRESETS[robot]["steps"]
     n_eval = a.eval_episodes or PRESETS[robot].get("eval_episodes", len(EVAL_SEEDS))
     trainer = Trainer(robot, run_dir, seed=a.seed, algo=a.algo, n_envs=a.n_envs,
                       subprocess=a.vec_env == "subproc", torch_threads=a.torch_threads,
-                      refill_steps=a.refill_steps,
+                      refill_steps=a.refill_steps, env_kwargs=env_kwargs,
                       eval_seeds=tuple(10 ** 6 + i for i in range(n_eval)))
     try:
         trainer.run(steps, resume=a.resume, eval_every=a.eval_every or PRESETS[robot]["eval_every"],

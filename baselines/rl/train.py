@@ -140,7 +140,9 @@ class Trainer:
             this one; ``None``: :data:`RUNTIME_DEFAULTS`.
         eval_seeds: the held-out episodes of every evaluation (harness seeds).
         env_kwargs: keyword arguments of the env (tests use short tracks); none for agents
-            to ship.
+            to ship but ``randomize`` (the robot's physical parameters drawn per episode,
+            :mod:`assm_gym.robots.params`; ``assm-train --randomize``), which the training
+            and the held-out evaluations both use and the card records.
         torch_threads: ``torch.set_num_threads`` for the run; ``None``: :data:`RUNTIME_DEFAULTS`.
         refill_steps: env steps of the policy, without updates, that refill the replay
             buffer of a run continued without one; ``None``: its ``learning_starts``.
@@ -202,6 +204,10 @@ class Trainer:
                     raise RunRefused(f"the checkpoint's run has seed {state['seed']}, not "
                                      f"{self._seed_asked}: resume it without --seed")
                 self.seed = int(state["seed"])
+            if state.get("randomize") != self.env_kwargs.get("randomize"):
+                raise RunRefused(f"the checkpoint's run drew its robots with randomize="
+                                 f"{state.get('randomize')}, not {self.env_kwargs.get('randomize')}: "
+                                 "resume it with the same --randomize")
             n_envs = state.get("n_envs") or _zip_n_envs(self.ckpt / "model.zip")
             if buffered and self._n_envs_asked not in (None, n_envs):
                 raise RunRefused(f"the checkpoint's replay buffer holds {n_envs} envs, "
@@ -315,6 +321,7 @@ class Trainer:
         return {
             "algorithm": self.algo, "features": FEATURES, "robot": self.robot, "env_id": self.env_id,
             "env_kwargs": self.env_kwargs, "hyper_parameters": self.hyper, "steps": int(model.num_timesteps),
+            "randomize": self.env_kwargs.get("randomize"),   # drawn robots (None: the nominal one)
             "wall_s": round(self.wall_s, 1), "elapsed_s": round(self.elapsed_s, 1),
             "n_envs": self.n_envs, "seed": self.seed,
             "vec_env": "subproc" if self.subprocess else "dummy", "torch_threads": self.torch_threads,
@@ -503,7 +510,8 @@ class Trainer:
         state = {"history": self.history, "wall_s": self.wall_s, "best_ise": self.best_ise,
                  "steps": int(model.num_timesteps), "zero_input": self.zero,
                  "elapsed_s": self.elapsed_s, "hyper": self.hyper, "n_envs": self.n_envs,
-                 "seed": self.seed, "replay_refills": self.refills, "continued_from": self.continued_from}
+                 "seed": self.seed, "replay_refills": self.refills, "continued_from": self.continued_from,
+                 "randomize": self.env_kwargs.get("randomize")}
         atomic_write(self.ckpt / "state.json", json.dumps(state, indent=1).encode())
 
 
