@@ -9,7 +9,7 @@ nominal ISE (median and interquartile range over seeds and draws), the share of 
 that failed, and how far the median over the first K draws of each seed lies from the
 median over all of them (K = 1 .. draws): the figure that sets K.
 
-The rule (docs/leaderboard.md, "Mismatch"): keep a robot's ranges if every drawn episode
+The rule (docs/mismatch.md): keep a robot's ranges if every drawn episode
 finishes at scale 1 (the perturbed physics stays valid and trackable) and the model-based
 entries' median ratio at scale 1 moves away from 1 by more than at scale 0.5 (the
 mismatch is what moves the ISE, not the draw's noise); K is the smallest number of draws

@@ -3,7 +3,7 @@ drawn robots.
 
 Each track runs :data:`DRAWS` robots per seed (default 3) drawn from :data:`RANGES`, the
 robot's default ranges of its physical parameters (relative half-widths of uniform draws:
-+-20% stiffness, +-10% mass or density, +-30% damping; docs/leaderboard.md, "Mismatch").
++-20% stiffness, +-10% mass or density, +-30% damping; docs/mismatch.md).
 Draw k of seed s is the env's ``randomize=RANGES[robot]`` with ``options["robot_seed"] =
 (s, k)``, so every entry meets the same K robots on a track; the track and its noise are
 the nominal episode's. Without noise a fixed track gives the same episode for every seed,
@@ -27,7 +27,7 @@ from assm_gym.envs.registry import ENVS
 
 PREFIX = "mismatch-"
 #: robot -> the default ranges (relative half-widths) of the mismatch condition; chosen as
-#: documented in docs/leaderboard.md ("Mismatch") on the training seeds of *-Random-v0
+#: documented in docs/mismatch.md on the training seeds of *-Random-v0
 #: (benchmarks/mismatch_ranges.py), never on the evaluation tracks
 RANGES: dict[str, dict[str, float]] = {
     "double_pendulum": {"m1": 0.1, "m2": 0.1, "damping": 0.3},
@@ -35,7 +35,7 @@ RANGES: dict[str, dict[str, float]] = {
     "short_arm": {"E": 0.2, "rho": 0.1, "damping": 0.3},
     "long_arm": {"E": 0.2, "rho": 0.1, "damping": 0.3},
 }
-#: drawn robots per seed and track (docs/leaderboard.md: 3 x ~64 entry-track pairs = ~190
+#: drawn robots per seed and track (docs/mismatch.md: 3 x ~64 entry-track pairs = ~190
 #: episodes, about 8 min more of the full reference on 2 cores)
 DRAWS = 3
 
@@ -150,7 +150,7 @@ def markdown(cs, units: dict[str, str], figures: dict[str, str]) -> str:
            "Every entry with its models learned on the nominal robot, on drawn robots: per "
            "track K robots drawn uniformly from the robot's default ranges (relative "
            "half-widths about the nominal values; `leaderboard/mismatch.py`, "
-           "docs/leaderboard.md), the same K for every entry, no feedback noise. ISE under "
+           "docs/mismatch.md), the same K for every entry, no feedback noise. ISE under "
            "mismatch and its ratio to the same entry's nominal ISE on the same seed: median "
            "[interquartile range] over the draws; ranked by the median mismatched ISE. "
            "Privileged controllers read the drawn simulator.", ""]
