@@ -35,8 +35,8 @@ RANGES: dict[str, dict[str, float]] = {
     "short_arm": {"E": 0.2, "rho": 0.1, "damping": 0.3},
     "long_arm": {"E": 0.2, "rho": 0.1, "damping": 0.3},
 }
-#: drawn robots per seed and track (docs/mismatch.md: 3 x ~64 entry-track pairs = ~190
-#: episodes, about 8 min more of the full reference on 2 cores)
+#: drawn robots per seed and track (docs/mismatch.md: 3 x 72 entry-track pairs = 216
+#: episodes, about 10 min more of the full reference on 2 cores)
 DRAWS = 3
 
 

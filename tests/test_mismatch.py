@@ -60,7 +60,7 @@ def test_full_holds_the_mismatch_condition_of_every_track(tmp_path):
     pairs = {(j.entry.name, j.env_id) for j in mm}
     assert pairs == {(e.name, t) for e in ENTRIES.values() for t in e.envs if t in TRACKS}
     assert len(mm) == mismatch.DRAWS * len(pairs)
-    assert {j.env_id for j in mm} == set(default_envs())          # the seven tracks
+    assert {j.env_id for j in mm} == set(default_envs())          # every track
     _, alone, _ = cli._arguments(["--mismatch", "--draws", "2"] + _io(tmp_path))
     assert len([j for j in alone if mismatch.is_mismatch(j.noise)]) == 2 * len(pairs)
     assert {(j.entry.name, j.env_id) for j in alone if j.noise == "none"} == pairs
