@@ -10,10 +10,11 @@ that failed, and how far the median over the first K draws of each seed lies fro
 median over all of them (K = 1 .. draws): the figure that sets K.
 
 The rule (docs/mismatch.md): keep a robot's ranges if every drawn episode
-finishes at scale 1 (the perturbed physics stays valid and trackable) and the model-based
-entries' median ratio at scale 1 moves away from 1 by more than at scale 0.5 (the
-mismatch is what moves the ISE, not the draw's noise); K is the smallest number of draws
-whose median ratio is within 10% of the all-draws median for every studied entry.
+finishes at both scales (the perturbed physics stays valid and trackable) and the ratio's
+interquartile range is wider at scale 1 than at 0.5 for every studied entry (the ranges
+move the ISE); the K columns show how far a median over K draws is from the median over
+all of them (docs/mismatch.md: no K below 6 is within 10% everywhere; K = 3 is the
+default for cost).
 
     python benchmarks/mismatch_ranges.py --robots double_pendulum short_arm long_arm trunk \
         --controllers assm-mpc koopman-mpc --seeds 101 102 --draws 6 --max-steps 500
