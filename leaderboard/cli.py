@@ -19,7 +19,8 @@ from tqdm import tqdm
 import assm_gym  # noqa: F401  (registers the env ids)
 from controllers.mpc import env_family
 
-from . import backends, mismatch, reference
+from . import backends, reference
+from . import mismatch
 from .cache import EpisodeCache, atomic_write, code_version, episode_key
 from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, QUICK_ENVS, QUICK_SEEDS,
                       RANDOM_ENVS, default_envs, generalisation_envs, robots_of)
@@ -229,11 +230,12 @@ def _arguments(argv):
     _check_writable(parser, args.cache, "cache")
     if args.update_reference:
         _check_writable(parser, reference.folder_for(mode).parent, "reference")
+    mismatch_jobs = _mismatch_jobs(args, entries)      # --full and --mismatch
     jobs, plan = [], _plan(args, entries)
     for envs, seeds in plan:
         jobs += build_jobs(entries, envs, seeds, args.noise, args.max_steps)
-    jobs += _mismatch_jobs(args, entries)
     jobs = list(dict.fromkeys(jobs))
+    jobs = list(dict.fromkeys(jobs + mismatch_jobs))
     if not jobs:
         envs = [e.split("/")[-1] for part, _ in plan for e in part]
         parser.error(f"no episode to run: none of {[e.name for e in entries]} runs on "

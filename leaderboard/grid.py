@@ -27,8 +27,7 @@ NOISE_LEVELS = ("none", "paper")
 class Job:
     """One episode to run. ``noise`` is the label, ``noise_bound`` the env's
     ``feedback_noise`` [workspace units]; ``max_steps`` truncates the episode (None: the
-    task's duration). A mismatch episode (:mod:`leaderboard.mismatch`) has the env's
-    ``randomize`` as sorted (name, half-width) pairs and the draw's ``robot_seed``."""
+    task's duration)."""
 
     entry: Entry
     env_id: str
@@ -37,6 +36,8 @@ class Job:
     noise_bound: float
     max_steps: int | None = None
     key: str = field(default="", compare=False)
+    # a mismatch episode (leaderboard.mismatch): the env's ``randomize`` as sorted
+    # (name, half-width) pairs and the draw's ``robot_seed``
     randomize: tuple = ()
     robot_seed: tuple = ()
 

@@ -12,7 +12,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from . import mismatch, plots, reports
+from . import plots, reports
+from . import mismatch
 from .cache import atomic_write
 from .entries import ENTRIES, RANDOM_ENVS
 
@@ -79,14 +80,16 @@ def build_outputs(records: list[dict], header: str = "") -> dict[str, bytes]:
     files, links = _figures([r for r in records if not mismatch.is_mismatch(r["row"]["noise"])],
                             nominal, cells)
     units = {r["row"]["env_id"]: r["task"].units for r in records if r["task"] is not None}
+    files["episodes.csv"] = reports.to_csv(rows, reports.episode_columns(rows)).encode()
+    files["leaderboard.csv"] = reports.to_csv(cells, reports.cell_columns(cells)).encode()
+    files[MARKER] = reports.to_markdown(cells, units, links, header,
+                                        generalisation=RANDOM_ENVS.values()).encode()
+    # the mismatch condition: mismatch.csv, its figures and a section of leaderboard.md
     palette = plots.colors((r["row"]["controller"] for r in records), known=ENTRIES)
     extra, section = mismatch.outputs(rows, units, palette)
     files.update(extra)
-    files["episodes.csv"] = reports.to_csv(rows, reports.episode_columns(rows)).encode()
-    files["leaderboard.csv"] = reports.to_csv(cells, reports.cell_columns(cells)).encode()
-    files[MARKER] = (reports.to_markdown(cells, units, links, header,
-                                         generalisation=RANDOM_ENVS.values())
-                     + ("\n" + section if section else "")).encode()
+    if section:
+        files[MARKER] += ("\n" + section).encode()
     return files
 
 

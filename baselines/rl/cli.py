@@ -95,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None,
                    help="seeds the model and the training tracks (default: 0 for a new run; "
                         "--resume: the run's own seed, from its checkpoint)")
+    p.add_argument("--randomize", default=None, metavar="SPEC",
+                   help="train (and evaluate on the held-out tracks) under robots drawn per "
+                        "episode: relative half-widths of the physical parameters, e.g. "
+                        "E=0.2,damping=0.3 (NAME=LOW:HIGH for a range; names and valid ranges: "
+                        "docs/mismatch.md); recorded on the card (default: the nominal robot)")
     p.add_argument("--algo", choices=("sac", "ppo"), default="sac",
                    help="the algorithm of a new run (default: %(default)s)")
     p.add_argument("--n-envs", type=int, default=None,
@@ -122,11 +127,6 @@ def build_parser() -> argparse.ArgumentParser:
                         "and plot its curve in benchmarks/figures; with --resume and no "
                         "--steps, ship the finished run without training (default: ship "
                         "nothing)")
-    p.add_argument("--randomize", default=None, metavar="SPEC",
-                   help="train (and evaluate on the held-out tracks) under robots drawn per "
-                        "episode: relative half-widths of the physical parameters, e.g. "
-                        "E=0.2,damping=0.3 (NAME=LOW:HIGH for a range; names and valid ranges: "
-                        "docs/robots.md); recorded on the card (default: the nominal robot)")
     p.add_argument("--seed-runs", nargs="+", default=None, metavar="RUN_DIR",
                    help="with --ship: run folders of other seeds, trained the same way; the "
                         "card records the spread of the best held-out ISE over all the seeds "
