@@ -20,12 +20,13 @@ import assm_gym  # noqa: F401  (registers the env ids)
 from controllers.mpc import env_family
 
 from . import backends, reference
-from . import mismatch
 from .cache import EpisodeCache, atomic_write, code_version, episode_key
 from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, QUICK_ENVS, QUICK_SEEDS,
                       RANDOM_ENVS, default_envs, generalisation_envs, robots_of)
 from .grid import NOISE_LEVELS, build_jobs, dropped_seeds
 from .help import GENERALISATION_SPAN, MODES, epilog
+from .mismatch import DRAWS as MISMATCH_DRAWS
+from .mismatch import jobs as mismatch_jobs_of, nominal_jobs as mismatch_nominal_jobs
 from .outputs import MARKER, build_outputs, write_folder
 
 OUTPUT = Path(__file__).resolve().parent / "output"
@@ -59,9 +60,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="episode seeds, >= 0 (default: the mode's; neither mode: 0)")
     p.add_argument("--noise", nargs="+", choices=NOISE_LEVELS, default=list(NOISE_LEVELS),
                    help="feedback-noise levels (default: both)")
-    p.add_argument("--draws", type=int, default=mismatch.DRAWS, metavar="K",
+    p.add_argument("--draws", type=int, default=MISMATCH_DRAWS, metavar="K",
                    help="robots drawn per track and seed in the mismatch condition (--full, "
-                        f"--mismatch; default: {mismatch.DRAWS})")
+                        f"--mismatch; default: {MISMATCH_DRAWS})")
     p.add_argument("--max-steps", type=int, metavar="N",
                    help="truncate every episode after N control steps (smoke runs; "
                         "the scores then cover the first N steps only; default: none)")
@@ -155,8 +156,8 @@ def _mismatch_jobs(args, entries) -> list:
     randoms = set(RANDOM_ENVS.values())
     tracks = [e for e in args.envs if e not in randoms] if args.envs else default_envs(entries)
     seeds = list(dict.fromkeys(args.seeds)) if args.seeds else list(FULL_SEEDS)
-    jobs = mismatch.jobs(entries, tracks, seeds, args.draws, args.max_steps)
-    return jobs + (mismatch.nominal_jobs(jobs) if args.mismatch else [])
+    jobs = mismatch_jobs_of(entries, tracks, seeds, args.draws, args.max_steps)
+    return jobs + (mismatch_nominal_jobs(jobs) if args.mismatch else [])
 
 
 def _check_pairs(parser, entries, envs) -> list[str]:
