@@ -25,6 +25,8 @@ from .entries import (ENTRIES, FULL_SEEDS, GENERALISATION_SEEDS, QUICK_ENVS, QUI
                       RANDOM_ENVS, default_envs, generalisation_envs, robots_of)
 from .grid import NOISE_LEVELS, build_jobs, dropped_seeds
 from .help import GENERALISATION_SPAN, MODES, epilog
+from .mismatch import DRAWS as MISMATCH_DRAWS
+from .mismatch import jobs as mismatch_jobs_of, nominal_jobs as mismatch_nominal_jobs
 from .outputs import MARKER, build_outputs, write_folder
 
 OUTPUT = Path(__file__).resolve().parent / "output"
@@ -46,6 +48,9 @@ def _parser() -> argparse.ArgumentParser:
     mode.add_argument("--generalisation", action="store_true",
                       help=f"the generalisation grid alone: seeds {GENERALISATION_SPAN} of "
                            "each robot's random-target env")
+    mode.add_argument("--mismatch", action="store_true",
+                      help="the mismatch condition alone: every entry on every track on "
+                           "drawn robots (part of --full)")
     p.add_argument("--envs", nargs="+", metavar="ID",
                    help="env ids, with or without the 'assm_gym/' prefix (default: the mode's)")
     p.add_argument("--controllers", nargs="+", metavar="NAME",
@@ -55,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="episode seeds, >= 0 (default: the mode's; neither mode: 0)")
     p.add_argument("--noise", nargs="+", choices=NOISE_LEVELS, default=list(NOISE_LEVELS),
                    help="feedback-noise levels (default: both)")
+    p.add_argument("--draws", type=int, default=MISMATCH_DRAWS, metavar="K",
+                   help="robots drawn per track and seed in the mismatch condition (--full, "
+                        f"--mismatch; default: {MISMATCH_DRAWS})")
     p.add_argument("--max-steps", type=int, metavar="N",
                    help="truncate every episode after N control steps (smoke runs; "
                         "the scores then cover the first N steps only; default: none)")
@@ -159,10 +167,24 @@ def _plan(args, entries) -> list[tuple[list[str], list[int]]]:
         parts = [(tracks, list(FULL_SEEDS)), (gens, list(GENERALISATION_SEEDS))]
     elif args.generalisation:
         parts = [(envs or generalisation_envs(entries), list(GENERALISATION_SEEDS))]
+    elif args.mismatch:
+        return []                                   # its jobs: _mismatch_jobs
     else:
         parts = [(envs or default_envs(entries), [0])]
     seeds = list(dict.fromkeys(args.seeds)) if args.seeds else None
     return [(e, seeds or s) for e, s in parts if e]
+
+
+def _mismatch_jobs(args, entries) -> list:
+    """The mismatch condition's episodes (--full and --mismatch; :mod:`leaderboard.mismatch`),
+    with the nominal ones its ratios need (--mismatch: the tracks' first seed)."""
+    if not (args.full or args.mismatch):
+        return []
+    randoms = set(RANDOM_ENVS.values())
+    tracks = [e for e in args.envs if e not in randoms] if args.envs else default_envs(entries)
+    seeds = list(dict.fromkeys(args.seeds)) if args.seeds else list(FULL_SEEDS)
+    jobs = mismatch_jobs_of(entries, tracks, seeds, args.draws, args.max_steps)
+    return jobs + (mismatch_nominal_jobs(jobs) if args.mismatch else [])
 
 
 def _check_pairs(parser, entries, envs) -> list[str]:
@@ -227,6 +249,8 @@ def _arguments(argv, extra=None):
         parser.error(f"seeds must be >= 0, got {args.seeds}")
     if args.n_jobs == 0 or args.n_jobs < -1:
         parser.error(f"--n-jobs must be >= 1 (or -1 for all cores), got {args.n_jobs}")
+    if args.draws < 1:
+        parser.error(f"--draws must be >= 1, got {args.draws}")
     if args.max_steps is not None and args.max_steps < 1:
         parser.error(f"--max-steps must be >= 1, got {args.max_steps}")
     if not args.rtol >= 0:
@@ -261,10 +285,12 @@ def _arguments(argv, extra=None):
     _check_writable(parser, args.cache, "cache")
     if args.update_reference:
         _check_writable(parser, reference.folder_for(mode).parent, "reference")
+    mismatch_jobs = _mismatch_jobs(args, entries)      # --full and --mismatch
     jobs, plan = [], _plan(args, entries)
     for envs, seeds in plan:
         jobs += build_jobs(entries, envs, seeds, args.noise, args.max_steps, args.step_time_limit)
     jobs = list(dict.fromkeys(jobs))
+    jobs = list(dict.fromkeys(jobs + mismatch_jobs))
     if not jobs:
         envs = [e.split("/")[-1] for part, _ in plan for e in part]
         parser.error(f"no episode to run: none of {[e.name for e in entries]} runs on "

@@ -13,6 +13,7 @@ import tempfile
 from pathlib import Path
 
 from . import plots, reports
+from . import mismatch
 from .cache import atomic_write
 from .entries import ENTRIES, RANDOM_ENVS
 
@@ -85,8 +86,10 @@ def _units(env_id: str) -> str:
 def build_outputs(records: list[dict], header: str = "") -> dict[str, bytes]:
     """episodes.csv, leaderboard.csv, leaderboard.md and figures/*.png of ``records``."""
     rows = reports.add_relative_ise([dict(r["row"]) for r in records])
-    cells = reports.aggregate(rows)
-    files, links = _figures(records, rows, cells)
+    nominal, _ = mismatch.split(rows)        # the mismatch condition: its own section
+    cells = reports.aggregate(nominal)
+    files, links = _figures([r for r in records if not mismatch.is_mismatch(r["row"]["noise"])],
+                            nominal, cells)
     units = {r["row"]["env_id"]: r["task"].units for r in records if r["task"] is not None}
     for env_id in {r["row"]["env_id"] for r in records} - set(units):  # only failed / merged rows
         units[env_id] = _units(env_id)
@@ -94,6 +97,12 @@ def build_outputs(records: list[dict], header: str = "") -> dict[str, bytes]:
     files["leaderboard.csv"] = reports.to_csv(cells, reports.cell_columns(cells)).encode()
     files[MARKER] = reports.to_markdown(cells, units, links, header,
                                         generalisation=RANDOM_ENVS.values()).encode()
+    # the mismatch condition: mismatch.csv, its figures and a section of leaderboard.md
+    palette = plots.colors((r["row"]["controller"] for r in records), known=ENTRIES)
+    extra, section = mismatch.outputs(rows, units, palette)
+    files.update(extra)
+    if section:
+        files[MARKER] += ("\n" + section).encode()
     return files
 
 
