@@ -183,7 +183,8 @@ def _mismatch_jobs(args, entries) -> list:
     randoms = set(RANDOM_ENVS.values())
     tracks = [e for e in args.envs if e not in randoms] if args.envs else default_envs(entries)
     seeds = list(dict.fromkeys(args.seeds)) if args.seeds else list(FULL_SEEDS)
-    jobs = mismatch_jobs_of(entries, tracks, seeds, args.draws, args.max_steps)
+    jobs = mismatch_jobs_of(entries, tracks, seeds, args.draws, args.max_steps,
+                           args.step_time_limit)
     return jobs + (mismatch_nominal_jobs(jobs) if args.mismatch else [])
 
 

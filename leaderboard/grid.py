@@ -46,18 +46,13 @@ class Job:
 
     @property
     def options(self) -> dict:
-        """The episode options of its cache key: ``max_steps`` (and the draw, for a
-        mismatch episode; nominal keys are unchanged)."""
-        extra = ({"randomize": [list(p) for p in self.randomize], "robot_seed": list(self.robot_seed)}
-                 if self.randomize else {})
-        return {"max_steps": self.max_steps, **extra}
-
-    @property
-    def options(self) -> dict:
-        """The episode options of the cache key (the step limit only where set)."""
+        """The episode options of its cache key: ``max_steps``, the step limit where set,
+        and the draw for a mismatch episode (nominal keys are unchanged)."""
         out = {"max_steps": self.max_steps}
         if self.step_limit_s is not None:
             out["step_limit_s"] = self.step_limit_s
+        if self.randomize:
+            out.update(randomize=[list(p) for p in self.randomize], robot_seed=list(self.robot_seed))
         return out
 
     @property

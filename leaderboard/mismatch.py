@@ -48,7 +48,7 @@ def is_mismatch(noise: str) -> bool:
     return str(noise).startswith(PREFIX)
 
 
-def jobs(entries, envs, seeds, draws: int = DRAWS, max_steps=None) -> list:
+def jobs(entries, envs, seeds, draws: int = DRAWS, max_steps=None, step_limit_s=None) -> list:
     """The mismatch episodes: every entry on every env of ``envs`` it runs on (the tracks:
     random-target envs are left out), ``draws`` robots per seed; a fixed track runs its
     first seed only (every seed repeats its episode without noise)."""
@@ -62,7 +62,7 @@ def jobs(entries, envs, seeds, draws: int = DRAWS, max_steps=None) -> list:
             if env_id not in entry.envs:
                 continue
             for s in [int(s) for s in seeds][:1]:
-                out += [Job(entry, env_id, s, f"{PREFIX}{k}", 0.0, max_steps,
+                out += [Job(entry, env_id, s, f"{PREFIX}{k}", 0.0, max_steps, step_limit_s,
                             randomize=spec, robot_seed=(s, k)) for k in range(draws)]
     return out
 
@@ -71,8 +71,8 @@ def nominal_jobs(mismatch_jobs) -> list:
     """The nominal (noise-free) episodes the ratios need: each entry, track and seed of
     ``mismatch_jobs`` without the draws."""
     from .grid import Job
-    return list(dict.fromkeys(Job(j.entry, j.env_id, j.seed, "none", 0.0, j.max_steps)
-                              for j in mismatch_jobs))
+    return list(dict.fromkeys(Job(j.entry, j.env_id, j.seed, "none", 0.0, j.max_steps,
+                                  j.step_limit_s) for j in mismatch_jobs))
 
 
 def split(rows):
