@@ -26,6 +26,34 @@ def _indexed(i: int, job: Job) -> tuple[int, dict]:
 LOKY_RESTART = "A worker stopped while some jobs were given to the executor"
 
 
+def expected_seconds(jobs: list[Job]) -> list[float]:
+    """Each job's expected worker time [s]: the committed full reference's mean wall time
+    of its (controller, env) pair, else of its env's episodes, else 5 s (the median
+    episode). Used only to order the work."""
+    from collections import defaultdict
+
+    from .reference import REFERENCE, read_episodes
+    pair, env = defaultdict(list), defaultdict(list)
+    for row in read_episodes(REFERENCE / "full") or []:
+        try:
+            w = float(row.get("wall_s") or "nan")
+        except ValueError:
+            continue
+        if w == w:
+            pair[(row["controller"], row["env_id"])].append(w)
+            env[row["env_id"]].append(w)
+    mean = lambda v: sum(v) / len(v)  # noqa: E731
+    return [mean(pair[(j.entry.name, j.env_id)]) if pair.get((j.entry.name, j.env_id)) else
+            mean(env[j.env_id]) if env.get(j.env_id) else 5.0 for j in jobs]
+
+
+def longest_first(jobs: list[Job]) -> list[Job]:
+    """``jobs`` ordered by :func:`expected_seconds`, longest first, so that no worker is
+    left with a long episode while the others idle at the end (ties keep their order)."""
+    cost = expected_seconds(jobs)
+    return [jobs[i] for i in sorted(range(len(jobs)), key=lambda i: -cost[i])]
+
+
 def run_local(jobs: list[Job], n_jobs: int = 1) -> Iterator[tuple[Job, dict]]:
     """Run ``jobs`` in ``n_jobs`` joblib (loky) processes; 1 runs them in this process.
     loky's warning on a replaced worker (:data:`LOKY_RESTART`) is silenced: it loses no
@@ -65,8 +93,10 @@ def run(jobs: list[Job], backend: str = "local", n_jobs: int = 1,
 
     Local: the robots' numba kernels are compiled first, here, once, in this process
     (:func:`~leaderboard.kernels.compile_kernels`), so that the workers load them from
-    numba's cache instead of each compiling them at the same time.
+    numba's cache instead of each compiling them at the same time. Either backend gets
+    the jobs longest first (:func:`longest_first`).
     """
+    jobs = longest_first(list(jobs))
     if backend == "dask":
         return run_dask(jobs, scheduler)
     if jobs:

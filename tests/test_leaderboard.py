@@ -7,6 +7,7 @@ import csv
 import math
 import shutil
 import stat
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -408,3 +409,25 @@ def test_one_colour_per_entry_in_every_figure():
     some = plots.colors(["sac-rl", "zero-input", "mine"], known=entries.ENTRIES)
     assert some["sac-rl"] == every["sac-rl"] and some["zero-input"] == every["zero-input"]
     assert some["mine"] not in {some["sac-rl"], some["zero-input"]}
+
+
+def test_jobs_run_longest_first_by_the_references_wall_times(own_reference):
+    """#29 item 2: the scheduler hands out the slowest episodes first (TPWL on the trunk
+    took 23 s an episode in the committed reference, zero input on the pendulum 1.5 s),
+    so no worker is left alone with a long one at the end."""
+    import leaderboard
+    from leaderboard.backends import expected_seconds, longest_first
+    committed = Path(leaderboard.__file__).parent / "reference" / "full" / "episodes.csv"
+    (own_reference / "full").mkdir(parents=True)
+    shutil.copy(committed, own_reference / "full" / "episodes.csv")
+    from leaderboard.entries import ENTRIES
+    from leaderboard.grid import Job
+    quick = Job(ENTRIES["zero-input"], "assm_gym/DoublePendulum-Track-v0", 0, "none", 0.0)
+    slow = Job(ENTRIES["tpwl"], "assm_gym/Trunk-Figure8-v0", 0, "none", 0.0)
+    mid = Job(ENTRIES["assm-mpc"], "assm_gym/Trunk-Figure8-v0", 0, "none", 0.0)
+    t = expected_seconds([quick, slow, mid])
+    assert t[1] > t[2] > t[0] > 0
+    assert longest_first([quick, mid, slow]) == [slow, mid, quick]
+    (own_reference / "full" / "episodes.csv").unlink()       # no reference: 5 s each, order kept
+    assert expected_seconds([quick, slow]) == [5.0, 5.0]
+    assert longest_first([quick, mid, slow]) == [quick, mid, slow]
