@@ -15,9 +15,9 @@ import numpy as np
 
 from .agents import AGENTS_DIR, agent_path, atomic_write
 from .envs import ROBOTS, robot_name
+from . import train as _train
 from .train import (EVAL_SEEDS, N_ENVS, PRESETS, RUNTIME_DEFAULTS, SAC_DEFAULTS, RunRefused,
                     Trainer, plateau)
-from . import train as _train
 
 
 def seed_spread(run_dirs: list[Path]) -> dict:

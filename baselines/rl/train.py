@@ -513,13 +513,3 @@ class Trainer:
                  "seed": self.seed, "replay_refills": self.refills, "continued_from": self.continued_from,
                  "randomize": self.env_kwargs.get("randomize")}
         atomic_write(self.ckpt / "state.json", json.dumps(state, indent=1).encode())
-
-
-def main(argv=None) -> None:
-    """``assm-train``: :func:`baselines.rl.cli.main` (the installed entry point names this one)."""
-    from .cli import main as cli_main
-    cli_main(argv)
-
-
-if __name__ == "__main__":
-    main()
