@@ -38,14 +38,14 @@ one averaged over each prism of three tets, theta_p = sum_e V_e tr(eps_e) / V_p
 
 The dynamic system matrix is assembled straight into LAPACK's lower banded storage
 (``ab[I - J, J] = A[I, J]``), DOFs node-major over the free nodes (which follow the
-clamped ones), and factorised with ``dpbtrf``.
+clamped ones), and factorised on its envelope (:func:`banded_solve`; LAPACK's ``dpbtrf``
+on the whole band until issue 29).
 """
 from __future__ import annotations
 
 import numba as nb
 import numpy as np
 from scipy import sparse
-from scipy.linalg.lapack import dpbtrf, dpbtrs
 
 from ..linalg3 import cofactor3 as _cofactor
 from ..linalg3 import cross_mat as _cross_mat
@@ -146,6 +146,22 @@ def _polar_exact(F, q, R):
 @nb.njit(cache=True, fastmath=True)
 def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fixed,
                  f, kv, with_kv, trace, hvec):
+    """Per-tet rotations, elastic forces, and the warped stiffness K_w.
+
+    The dynamic step's case (``iters`` > 0, no K_w v) runs :func:`_element_pass_step`,
+    the same arithmetic on scalars (the same results to rounding); the others
+    :func:`_element_pass_general`, whose docstring has the arguments and the result.
+    """
+    if iters > 0 and not with_kv:
+        return _element_pass_step(x, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld,
+                                  n_fixed, f, kv, trace, hvec)
+    return _element_pass_general(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld,
+                                 n_fixed, f, kv, with_kv, trace, hvec)
+
+
+@nb.njit(cache=True, fastmath=True)
+def _element_pass_general(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fixed,
+                          f, kv, with_kv, trace, hvec):
     """Per-tet rotations, elastic forces, and the warped stiffness K_w.
 
     Args:
@@ -290,6 +306,207 @@ def element_pass(x, v, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fi
     return jmin
 
 
+@nb.njit(cache=True, inline="always")
+def _half_angle(ang):
+    """(cos(ang / 2), sin(ang / 2) / ang): the Taylor series to within rounding below
+    ang / 2 = 0.03 (the warm-started updates of the step, where the terms left out are below
+    1e-22), else by libm."""
+    hf = 0.5 * ang
+    if hf < 0.03:
+        z = hf * hf
+        c = 1.0 - z / 2.0 * (1.0 - z / 12.0 * (1.0 - z / 30.0 * (1.0 - z / 56.0 * (1.0 - z / 90.0))))
+        s = 0.5 * (1.0 - z / 6.0 * (1.0 - z / 20.0 * (1.0 - z / 42.0 * (1.0 - z / 72.0
+                                                                      * (1.0 - z / 110.0)))))
+        return c, s
+    return np.cos(hf), np.sin(hf) / ang
+
+
+@nb.njit(cache=True, fastmath=True)
+def _element_pass_step(x, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fixed,
+                       f, kv, trace, hvec):
+    """:func:`_element_pass_general` for ``iters`` > 0 without K_w v, on scalars: F, R, the
+    stress and R g_a live in registers, the Mueller updates take their half-angle sine and
+    cosine from :func:`_half_angle`."""
+    ne = tets.shape[0]
+    f[:, :] = 0.0
+    kv[:, :] = 0.0
+    h = np.empty((4, 3))
+    gl = np.empty((4, 3))
+    nds = np.empty(4, dtype=np.int64)
+    assemble = ab.shape[0] > 0
+    jmin = np.inf
+    for e in range(ne):
+        F00 = F01 = F02 = F10 = F11 = F12 = F20 = F21 = F22 = 0.0
+        for a in range(4):
+            na = tets[e, a]
+            nds[a] = na
+            ga0, ga1, ga2 = g[e, a, 0], g[e, a, 1], g[e, a, 2]
+            gl[a, 0], gl[a, 1], gl[a, 2] = ga0, ga1, ga2
+            p0, p1, p2 = x[na, 0], x[na, 1], x[na, 2]
+            F00 += p0 * ga0
+            F01 += p0 * ga1
+            F02 += p0 * ga2
+            F10 += p1 * ga0
+            F11 += p1 * ga1
+            F12 += p1 * ga2
+            F20 += p2 * ga0
+            F21 += p2 * ga1
+            F22 += p2 * ga2
+        det = (F00 * (F11 * F22 - F12 * F21) - F01 * (F10 * F22 - F12 * F20)
+               + F02 * (F10 * F21 - F11 * F20))
+        if det < jmin:
+            jmin = det
+        qw, qx, qy, qz = quats[e, 0], quats[e, 1], quats[e, 2], quats[e, 3]
+        for _ in range(iters):
+            R00 = 1 - 2 * (qy * qy + qz * qz)
+            R01 = 2 * (qx * qy - qw * qz)
+            R02 = 2 * (qx * qz + qw * qy)
+            R10 = 2 * (qx * qy + qw * qz)
+            R11 = 1 - 2 * (qx * qx + qz * qz)
+            R12 = 2 * (qy * qz - qw * qx)
+            R20 = 2 * (qx * qz - qw * qy)
+            R21 = 2 * (qy * qz + qw * qx)
+            R22 = 1 - 2 * (qx * qx + qy * qy)
+            ox = (R10 * F20 - R20 * F10) + (R11 * F21 - R21 * F11) + (R12 * F22 - R22 * F12)
+            oy = (R20 * F00 - R00 * F20) + (R21 * F01 - R01 * F21) + (R22 * F02 - R02 * F22)
+            oz = (R00 * F10 - R10 * F00) + (R01 * F11 - R11 * F01) + (R02 * F12 - R12 * F02)
+            dot = ((R00 * F00 + R10 * F10 + R20 * F20) + (R01 * F01 + R11 * F11 + R21 * F21)
+                   + (R02 * F02 + R12 * F12 + R22 * F22))
+            d = abs(dot) + 1e-9
+            ox /= d
+            oy /= d
+            oz /= d
+            ang = np.sqrt(ox * ox + oy * oy + oz * oz)
+            if ang < 1e-15:
+                break
+            cw, s = _half_angle(ang)
+            cx, cy, cz = ox * s, oy * s, oz * s
+            w_ = cw * qw - cx * qx - cy * qy - cz * qz
+            x_ = cw * qx + cx * qw + cy * qz - cz * qy
+            y_ = cw * qy - cx * qz + cy * qw + cz * qx
+            z_ = cw * qz + cx * qy - cy * qx + cz * qw
+            nq = np.sqrt(w_ * w_ + x_ * x_ + y_ * y_ + z_ * z_)
+            qw, qx, qy, qz = w_ / nq, x_ / nq, y_ / nq, z_ / nq
+        quats[e, 0], quats[e, 1], quats[e, 2], quats[e, 3] = qw, qx, qy, qz
+        R00 = 1 - 2 * (qy * qy + qz * qz)
+        R01 = 2 * (qx * qy - qw * qz)
+        R02 = 2 * (qx * qz + qw * qy)
+        R10 = 2 * (qx * qy + qw * qz)
+        R11 = 1 - 2 * (qx * qx + qz * qz)
+        R12 = 2 * (qy * qz - qw * qx)
+        R20 = 2 * (qx * qz - qw * qy)
+        R21 = 2 * (qy * qz + qw * qx)
+        R22 = 1 - 2 * (qx * qx + qy * qy)
+        # T = R^T F; sigma = mu (T + T^T) + (lam tr - 2 mu) I, tr = tr T - 3
+        T00 = R00 * F00 + R10 * F10 + R20 * F20
+        T01 = R00 * F01 + R10 * F11 + R20 * F21
+        T02 = R00 * F02 + R10 * F12 + R20 * F22
+        T10 = R01 * F00 + R11 * F10 + R21 * F20
+        T11 = R01 * F01 + R11 * F11 + R21 * F21
+        T12 = R01 * F02 + R11 * F12 + R21 * F22
+        T20 = R02 * F00 + R12 * F10 + R22 * F20
+        T21 = R02 * F01 + R12 * F11 + R22 * F21
+        T22 = R02 * F02 + R12 * F12 + R22 * F22
+        tr = T00 + T11 + T22 - 3.0
+        trace[e] = tr
+        dg = lam * tr - 2 * mu
+        S00 = 2 * mu * T00 + dg
+        S11 = 2 * mu * T11 + dg
+        S22 = 2 * mu * T22 + dg
+        S01 = mu * (T01 + T10)
+        S02 = mu * (T02 + T20)
+        S12 = mu * (T12 + T21)
+        # M = V R sigma
+        V = vol[e]
+        M00 = V * (R00 * S00 + R01 * S01 + R02 * S02)
+        M01 = V * (R00 * S01 + R01 * S11 + R02 * S12)
+        M02 = V * (R00 * S02 + R01 * S12 + R02 * S22)
+        M10 = V * (R10 * S00 + R11 * S01 + R12 * S02)
+        M11 = V * (R10 * S01 + R11 * S11 + R12 * S12)
+        M12 = V * (R10 * S02 + R11 * S12 + R12 * S22)
+        M20 = V * (R20 * S00 + R21 * S01 + R22 * S02)
+        M21 = V * (R20 * S01 + R21 * S11 + R22 * S12)
+        M22 = V * (R20 * S02 + R21 * S12 + R22 * S22)
+        for a in range(4):
+            na = nds[a]
+            ga0, ga1, ga2 = gl[a, 0], gl[a, 1], gl[a, 2]
+            f[na, 0] -= M00 * ga0 + M01 * ga1 + M02 * ga2
+            f[na, 1] -= M10 * ga0 + M11 * ga1 + M12 * ga2
+            f[na, 2] -= M20 * ga0 + M21 * ga1 + M22 * ga2
+            h0 = R00 * ga0 + R01 * ga1 + R02 * ga2
+            h1 = R10 * ga0 + R11 * ga1 + R12 * ga2
+            h2 = R20 * ga0 + R21 * ga1 + R22 * ga2
+            h[a, 0], h[a, 1], h[a, 2] = h0, h1, h2
+            hvec[e, a, 0], hvec[e, a, 1], hvec[e, a, 2] = h0, h1, h2
+        if not assemble:
+            continue
+        # K_ab = Vs [mu (g_a.g_b) I + mu h_b h_a^T + lam h_a h_b^T] into the lower band
+        Vs = kscale * V
+        Vm = Vs * mu
+        Vl = Vs * lam
+        for a in range(4):
+            na = nds[a]
+            if na < n_fixed:
+                continue
+            fa = 3 * (na - n_fixed)
+            ha0, ha1, ha2 = h[a, 0], h[a, 1], h[a, 2]
+            # the diagonal block's lower triangle
+            gg = Vm * (gl[a, 0] * gl[a, 0] + gl[a, 1] * gl[a, 1] + gl[a, 2] * gl[a, 2])
+            c = Vm + Vl
+            base = fa * ld
+            ab[base] += c * ha0 * ha0 + gg
+            ab[base + 1] += c * ha1 * ha0
+            ab[base + 2] += c * ha2 * ha0
+            base += ld
+            ab[base] += c * ha1 * ha1 + gg
+            ab[base + 1] += c * ha2 * ha1
+            ab[base + ld] += c * ha2 * ha2 + gg
+            for b in range(a + 1, 4):
+                nb_ = nds[b]
+                if nb_ < n_fixed:
+                    continue
+                fb = 3 * (nb_ - n_fixed)
+                hb0, hb1, hb2 = h[b, 0], h[b, 1], h[b, 2]
+                gg = Vm * (gl[a, 0] * gl[b, 0] + gl[a, 1] * gl[b, 1] + gl[a, 2] * gl[b, 2])
+                # entry (i, k) of the block (a, b): Vm hb_i ha_k + Vl ha_i hb_k (+ gg on i = k)
+                K00 = Vm * hb0 * ha0 + Vl * ha0 * hb0 + gg
+                K01 = Vm * hb0 * ha1 + Vl * ha0 * hb1
+                K02 = Vm * hb0 * ha2 + Vl * ha0 * hb2
+                K10 = Vm * hb1 * ha0 + Vl * ha1 * hb0
+                K11 = Vm * hb1 * ha1 + Vl * ha1 * hb1 + gg
+                K12 = Vm * hb1 * ha2 + Vl * ha1 * hb2
+                K20 = Vm * hb2 * ha0 + Vl * ha2 * hb0
+                K21 = Vm * hb2 * ha1 + Vl * ha2 * hb1
+                K22 = Vm * hb2 * ha2 + Vl * ha2 * hb2 + gg
+                if fa > fb:            # block (a, b) lies below the diagonal: column fb + k
+                    base = fb * ld + fa - fb
+                    ab[base] += K00
+                    ab[base + 1] += K10
+                    ab[base + 2] += K20
+                    base += ld - 1
+                    ab[base] += K01
+                    ab[base + 1] += K11
+                    ab[base + 2] += K21
+                    base += ld - 1
+                    ab[base] += K02
+                    ab[base + 1] += K12
+                    ab[base + 2] += K22
+                else:                  # its transpose, block (b, a): column fa + i, row fb + k
+                    base = fa * ld + fb - fa
+                    ab[base] += K00
+                    ab[base + 1] += K01
+                    ab[base + 2] += K02
+                    base += ld - 1
+                    ab[base] += K10
+                    ab[base + 1] += K11
+                    ab[base + 2] += K12
+                    base += ld - 1
+                    ab[base] += K20
+                    ab[base + 1] += K21
+                    ab[base + 2] += K22
+    return jmin
+
+
 @nb.njit(cache=True)
 def tangent_blocks(x, tets, g, vol, mu, lam, quats, consistent, press, out):
     """Element stiffness blocks (E, 12, 12) [mN/mm] at positions x [mm] with the
@@ -420,17 +637,115 @@ def elastic_energy(x, tets, g, vol, mu, lam, quats):
 # ---------------------------------------------------------------------------
 # solves
 # ---------------------------------------------------------------------------
-def banded_solve(ab: np.ndarray, rhs: np.ndarray):
-    """Solve A y = rhs for the SPD matrix in lower banded storage ``ab`` (may be
-    overwritten). Returns ``(y, factor)``, the factor in the same storage. Raises
-    LinAlgError when A is not positive definite."""
-    c, info = dpbtrf(ab, lower=1, overwrite_ab=1)
+def banded_solve(ab: np.ndarray, rhs: np.ndarray, ext: np.ndarray | None = None):
+    """Solve A y = rhs for the SPD matrix in lower banded storage ``ab`` (Fortran order,
+    (kd + 1, n); overwritten by the factor). Returns ``(y, factor)``, the factor (L of
+    A = L L^T) in the same storage, as LAPACK's ``dpbtrf`` leaves it; ``y`` may be ``rhs``
+    itself. Raises LinAlgError when A is not positive definite.
+
+    The Cholesky runs on the envelope: column j of L has its entries in rows j..ext[j]
+    (``ext``: :func:`band_envelope` of the matrix or :func:`pattern_envelope` of its
+    sparsity pattern; computed from ``ab`` when not given), a third fewer operations than
+    the full band on the trunk (1.23 M against 1.83 M multiply-adds), in one numba kernel
+    (:func:`_envelope_cholesky`, 1.5x faster than ``dpbtrf`` at its band). The same factor
+    to rounding: fill stays inside the envelope, so what is skipped is exactly zero.
+    """
+    if ab.ndim != 2 or not ab.flags.f_contiguous or ab.dtype != np.float64:
+        ab = np.asfortranarray(ab, dtype=np.float64)
+    if ext is None:
+        ext = band_envelope(ab)
+    info = _envelope_cholesky(ab, ext)
     if info != 0:
         raise np.linalg.LinAlgError(f"banded Cholesky failed (info={info})")
-    y, info = dpbtrs(c, rhs, lower=1, overwrite_b=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"banded solve failed (info={info})")
-    return y, c
+    y = np.array(rhs, dtype=np.float64, copy=not (isinstance(rhs, np.ndarray) and
+                 rhs.dtype == np.float64 and rhs.flags.c_contiguous and rhs.ndim == 1))
+    if y.ndim != 1:
+        y = np.ascontiguousarray(y.reshape(-1))
+    _envelope_solve(ab, ext, y)
+    if not np.all(np.isfinite(y)):
+        raise np.linalg.LinAlgError("banded solve failed (non-finite solution)")
+    return y, ab
+
+
+@nb.njit(cache=True)
+def band_envelope(ab):
+    """The envelope of a symmetric matrix in lower banded storage: ext (n,) with ext[j]
+    the last row of column j inside it (max over the rows i whose first nonzero column is
+    at most j), the rows the Cholesky factor can fill."""
+    ld, n = ab.shape
+    first = np.arange(n)
+    for j in range(n):
+        for t in range(1, min(ld, n - j)):
+            if ab[t, j] != 0.0 and j < first[j + t]:
+                first[j + t] = j
+    return _first_to_ext(first)
+
+
+def pattern_envelope(rows: np.ndarray, cols: np.ndarray, n: int) -> np.ndarray:
+    """:func:`band_envelope` of every matrix with nonzeros at most at (rows, cols) (n x n,
+    symmetric): the structural envelope, for a matrix assembled on a fixed pattern."""
+    first = np.arange(n)
+    low = rows >= cols
+    np.minimum.at(first, np.asarray(rows)[low], np.asarray(cols)[low])
+    return _first_to_ext(first)
+
+
+@nb.njit(cache=True)
+def _first_to_ext(first):
+    n = first.shape[0]
+    ext = np.arange(n)
+    for i in range(n):
+        if i > ext[first[i]]:
+            ext[first[i]] = i
+    for j in range(1, n):
+        if ext[j - 1] > ext[j]:
+            ext[j] = ext[j - 1]
+    return ext
+
+
+@nb.njit(cache=True, fastmath=True)
+def _envelope_cholesky(A, ext):
+    """In-place Cholesky A = L L^T of the lower band storage A (kd + 1, n) (A[t, j] = A_{j+t, j})
+    on the envelope ``ext`` (right-looking, column by column: the update of each later
+    column is one contiguous loop numba vectorises). Returns 0, or j + 1 where the pivot of
+    column j is not positive."""
+    ld, n = A.shape
+    lcol = np.empty(ld)
+    for j in range(n):
+        d = A[0, j]
+        if not d > 0.0:
+            return j + 1
+        d = np.sqrt(d)
+        A[0, j] = d
+        inv = 1.0 / d
+        m = ext[j] - j
+        for i in range(1, m + 1):
+            val = A[i, j] * inv
+            A[i, j] = val
+            lcol[i] = val
+        for k in range(1, m + 1):
+            lk = lcol[k]
+            c = j + k
+            for t in range(m - k + 1):
+                A[t, c] -= lcol[t + k] * lk
+    return 0
+
+
+@nb.njit(cache=True, fastmath=True)
+def _envelope_solve(L, ext, y):
+    """y <- (L L^T)^-1 y for the factor of :func:`_envelope_cholesky`."""
+    ld, n = L.shape
+    for j in range(n):
+        yj = y[j] / L[0, j]
+        y[j] = yj
+        for i in range(1, ext[j] - j + 1):
+            y[j + i] -= L[i, j] * yj
+    for j in range(n - 1, -1, -1):
+        s = 0.0
+        for i in range(1, ext[j] - j + 1):
+            s += L[i, j] * y[j + i]
+        y[j] = (y[j] - s) / L[0, j]
+    return y
 
 
 class SparsePattern:

@@ -17,7 +17,7 @@ reference model's semantics; halved where it would invert a tet):
     (M (1 + h a) + h (h + b) K_w) dv = h [f(x) + f_g + B u - a M v - (h + b) K_w v],
     v <- v + dv,   x <- x + h v,
 
-solved, with the banded Cholesky of :mod:`.fem`, for the new velocity v + dv itself:
+solved, with the banded (envelope) Cholesky of :mod:`.fem`, for the new velocity v + dv itself:
 moving A v to the right-hand side cancels its K_w v terms,
 
     (M (1 + h a) + h (h + b) K_w) (v + dv) = M v + h [f(x) + f_g + B u],
@@ -176,6 +176,9 @@ class Trunk(Robot):
         self._trace = np.zeros(len(self.tets))              # element_pass -> prism_pass
         self._hvec = np.zeros((len(self.tets), 4, 3))
         self._pattern = fem.SparsePattern(self.tets, self.n_fixed, m.n_nodes)
+        # the band's envelope (the tets' pattern, with the prisms' where they couple)
+        pat = self._ppattern if volumetric == "prism" else self._pattern
+        self._band_ext = fem.pattern_envelope(pat.rows, pat.cols, self.n_free)
         self.x = m.nodes.copy()
         self.v = np.zeros_like(self.x)
         self.q = np.zeros((len(self.tets), 4))
@@ -404,7 +407,7 @@ class Trunk(Robot):
         if tm is not None:
             t2 = time.perf_counter()
         try:
-            v_free, _ = fem.banded_solve(ab, rhs)             # the new velocity v + dv
+            v_free, _ = fem.banded_solve(ab, rhs, self._band_ext)   # the new velocity v + dv
         except np.linalg.LinAlgError as exc:
             raise SimulationDiverged(f"trunk: {exc} at t = {self.time:.3f} s") from None
         if tm is not None:
