@@ -239,9 +239,12 @@ class MPC(Controller):
         elif qp.solver == "OSQP":
             # ADMM to 1e-3, then polishing (an active-set solve) gives the exact solution:
             # the same inputs as ADMM to 1e-6 on the trunk (|du| = 0 over 200 steps) at a
-            # tenth of the iterations; a failed polish re-solves to 1e-6 (``tight``)
+            # tenth of the iterations; a failed polish re-solves to 1e-6 (``tight``). OSQP
+            # runs without its Ruiz scaling first, scaled only where that does not polish
+            # (``unscaled_first``, :class:`.qp.DirectQP`; issue 29)
             default = {"eps_abs": 1e-3, "eps_rel": 1e-3, "max_iter": 10000, "polishing": True,
-                       "warm_starting": True, "tight": {"eps_abs": 1e-6, "eps_rel": 1e-6}}
+                       "warm_starting": True, "tight": {"eps_abs": 1e-6, "eps_rel": 1e-6},
+                       "unscaled_first": True}
         self._solver_opts = {**default, **(qp.solver_opts or {})}
         self.privileged = bool(model.privileged)
         self.name = name or f"mpc-{model.variant}"

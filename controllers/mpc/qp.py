@@ -208,17 +208,27 @@ class DirectQP:
         self.P_gather = self._gather(P0, Pi, self.P_idx)
         self.A_gather = self._gather(A0, Ai, self.A_idx)
         self.l0, self.u0 = np.concatenate(l0), np.concatenate(u0)
-        self.osqp, self.sparse, self.opts = osqp, sparse, opts
-        self.solver = None
-        self._ext = None
         self.fallbacks = 0          # solves OSQP did not finish, handed to Clarabel
         self.stalls = 0             # OSQP solves in a row that did not finish
         self.tight_solves = 0       # solves re-run to the tight tolerance (polish failed)
+        self.scaled_solves = 0      # solves the unscaled OSQP did not polish, re-run scaled
         # a coarse ADMM tolerance is enough where polishing succeeds (it returns the
         # active-set solution); ``tight`` is the tolerance of a re-solve where it does not
         tight = opts.pop("tight", None)
+        # "unscaled_first": OSQP without its Ruiz scaling first (redone at every data
+        # update, and on the long arm's problems 175 ADMM iterations against 25 unscaled),
+        # the scaled OSQP (``opts`` as given) only for a solve the unscaled one does not
+        # finish or polish; a polished solution is the active-set one either way. Not with
+        # obstacles: their slack's linear cost can leave the optimum degenerate (the soft
+        # Pacman's inputs moved by 2e-4 mN)
+        unscaled = (bool(opts.pop("unscaled_first", False)) and "scaling" not in opts
+                    and not n_o)
         self.coarse = {k: opts[k] for k in ("eps_abs", "eps_rel") if k in opts}
         self.tight = tight if (tight and opts.get("polishing")) else None
+        self.osqp, self.sparse, self.opts = osqp, sparse, opts
+        # the solver slots: [unscaled,] scaled; each [osqp.OSQP or None, extension, opts]
+        self._slots = ([[None, None, {**opts, "scaling": 0}]] if unscaled else []) + [
+            [None, None, opts]]
 
     def _pattern(self, mask):
         """(rows, cols, indptr) of a boolean mask in CSC order."""
@@ -240,12 +250,24 @@ class DirectQP:
         x[gather[1]] = data[gather[2]]
         return x
 
-    def _run(self):
-        """One OSQP solve: its info and solution x (osqp.OSQP.solve's fields)."""
-        if self._ext is None:
-            return self.solver.solve(raise_error=False)
-        self._ext.solve()
-        return SimpleNamespace(info=self._ext.info, x=self._ext.solution.x)
+    @property
+    def solver(self):
+        """The (last) scaled osqp.OSQP, None before the first solve that used it."""
+        return self._slots[-1][0]
+
+    @property
+    def _ext(self):
+        return self._slots[-1][1]
+
+    @staticmethod
+    def _run(slot):
+        """One OSQP solve of a solver slot: its info and solution x (osqp.OSQP.solve's
+        fields)."""
+        solver, ext, _ = slot
+        if ext is None:
+            return solver.solve(raise_error=False)
+        ext.solve()
+        return SimpleNamespace(info=ext.info, x=ext.solution.x)
 
     def _csc(self, data, idx, shape):
         rows, _, indptr = idx
@@ -253,39 +275,53 @@ class DirectQP:
 
     def _osqp(self, Px, qv, Ax, l, u, x0):
         """The warm-started OSQP solve of the current data: (x, objective), or None where it
-        did not finish."""
+        did not finish. With an unscaled slot first, the scaled one runs only where the
+        unscaled solve did not finish or did not polish."""
+        for k, slot in enumerate(self._slots):
+            last = k == len(self._slots) - 1
+            res = self._solve_slot(slot, Px, qv, Ax, l, u, x0, tight=last)
+            done = res.info.status_val in (1, 2) and res.x is not None and np.all(
+                np.isfinite(res.x))
+            if done and (last or res.info.status_polish == 1 or not self.opts.get("polishing")):
+                return res.x, res.info.obj_val
+            if not last:
+                self.scaled_solves += 1
+        return None
+
+    def _solve_slot(self, slot, Px, qv, Ax, l, u, x0, tight):
+        """Set up or update one solver slot with the data, warm-start it and solve; with
+        ``tight``, a solve whose polishing failed is re-run to the tight tolerance."""
         n, nr, nv = self.n, self.N * self.d, self.N * self.n_u
-        if self.solver is None:
-            self.solver = self.osqp.OSQP()
-            self.solver.setup(self._csc(Px, self.P_idx, (n, n)), qv,
-                              self._csc(Ax, self.A_idx, (self.m, n)), l, u, verbose=False,
-                              **self.opts)
+        solver, ext, opts = slot
+        if solver is None:
+            solver = self.osqp.OSQP()
+            solver.setup(self._csc(Px, self.P_idx, (n, n)), qv,
+                         self._csc(Ax, self.A_idx, (self.m, n)), l, u, verbose=False, **opts)
             # the per-solve calls go to the extension object where it is the one osqp 1.x
             # has: osqp.OSQP's update() and solve() add bookkeeping (a derivative cache, a
             # results namespace) of tens of us; otherwise the public methods
-            self._ext = _extension(self.solver)
-        elif self._ext is None:
-            self.solver.update(q=qv, l=l, u=u, Px=Px, Ax=Ax)
+            slot[0], slot[1] = solver, _extension(solver)
+            ext = slot[1]
+        elif ext is None:
+            solver.update(q=qv, l=l, u=u, Px=Px, Ax=Ax)
         else:           # the bounds clipped to OSQP's infinity as osqp.OSQP.update clips them
-            self._ext.update_data_vec(q=qv, l=np.maximum(l, -INF), u=np.minimum(u, INF))
-            self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+            ext.update_data_vec(q=qv, l=np.maximum(l, -INF), u=np.minimum(u, INF))
+            ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
         if x0 is not None:
             x0 = np.concatenate([x0, np.zeros(n - nr - nv)])
-            if self._ext is None:
-                self.solver.warm_start(x=x0)
+            if ext is None:
+                solver.warm_start(x=x0)
             else:
-                self._ext.warm_start(x0, None)
-        res = self._run()
-        if res.info.status_val in (1, 2) and res.info.status_polish != 1 and self.tight:
+                ext.warm_start(x0, None)
+        res = self._run(slot)
+        if tight and res.info.status_val in (1, 2) and res.info.status_polish != 1 and self.tight:
             # polishing (the active-set solve that makes a coarse ADMM solution exact) did
             # not succeed: the same problem to the tight tolerance
-            self.solver.update_settings(**self.tight)
-            res = self._run()
-            self.solver.update_settings(**self.coarse)
+            solver.update_settings(**self.tight)
+            res = self._run(slot)
+            solver.update_settings(**self.coarse)
             self.tight_solves += 1
-        if res.info.status_val in (1, 2) and res.x is not None and np.all(np.isfinite(res.x)):
-            return res.x, res.info.obj_val
-        return None
+        return res
 
     def _interior(self, Px, qv, Ax, l, u):
         """The same data by Clarabel (counted in ``fallbacks``)."""
