@@ -55,6 +55,30 @@ class SSMPlanningModel:
         loc = m.local(y)
         return loc, loc.reduce(y)
 
+    def localise_and_static(self, history, spec, z):
+        """:meth:`localise` and :meth:`static_inputs` at the targets z (N, n_w) from one
+        batched evaluation of the interpolated coefficients (the query of the observation
+        and the N targets together; the same values to rounding as two evaluations):
+        (local model, r0, static inputs (N, n_u) or None). A subclass that overrides
+        :meth:`localise` or :meth:`static_inputs` gets its own two calls."""
+        m = self.ssm
+        cls = type(self)
+        if (isinstance(m, ZerothOrderSSM) or m.grid != "tip" or not m._keys
+                or cls.localise is not SSMPlanningModel.localise
+                or cls.static_inputs is not SSMPlanningModel.static_inputs):
+            loc, r0 = self.localise(history, spec)
+            return loc, r0, self.static_inputs(z)
+        if history.shape[1:] != (m.n_obs_,):
+            raise ValueError(f"model observes {m.n_obs_} values per sample, env's observable "
+                             f"has shape {history.shape[1:]}")
+        y = m.delay_vector(history)
+        q = np.asarray(m.grid_coords(y), float)
+        z = np.asarray(z, float).reshape(-1, q.shape[-1])
+        c = m.coefficients(np.concatenate([q[None], z]))
+        batched = m._interpolated()
+        loc = m.local_from({k: (v[0] if k in batched else v) for k, v in c.items()})
+        return loc, loc.reduce(y), np.asarray(c["u_s"][1:], float)
+
     def static_inputs(self, z):
         m = self.ssm
         if isinstance(m, ZerothOrderSSM):      # one static point: its input everywhere

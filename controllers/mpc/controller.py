@@ -446,7 +446,16 @@ class MPC(Controller):
             self._hist.extend([y_obs] * self._hist.maxlen)   # pad with the first sample
         else:
             self._hist.append(y_obs)
-        loc, r0 = m.localise(np.asarray(self._hist), spec)
+        gamma = self._targets(float(info["time"]))
+        target_cost = self.settings.cost.input_cost == "target"
+        u_t = None
+        if target_cost and hasattr(m, "localise_and_static"):
+            # the local model and the static inputs at the targets from one evaluation of
+            # the model's interpolated coefficients
+            loc, r0, u_t = m.localise_and_static(np.asarray(self._hist), spec, gamma)
+            u_t = None if u_t is None else np.asarray(u_t, float)
+        else:
+            loc, r0 = m.localise(np.asarray(self._hist), spec)
         if self.settings.estimate.observer == "ekf":
             r0 = self._filter(loc, r0, spec.split(obs)[0])
         elif self.settings.estimate.observer == "mhe":
@@ -471,9 +480,9 @@ class MPC(Controller):
             d = spec.split(obs)[0] - z0
             if np.all(np.isfinite(d)):
                 self._z_offset = d
-        gamma = self._targets(float(info["time"]))
-        if self.settings.cost.input_cost == "target":
-            u_t = np.asarray(m.static_inputs(gamma), float)
+        if target_cost:
+            if u_t is None:
+                u_t = np.asarray(m.static_inputs(gamma), float)
             ok = np.all(np.isfinite(u_t), axis=1)
             self._u_target = np.clip(np.where(ok[:, None], u_t, u_s), lo, hi)
         delta, omega = scp.trust_region, scp.penalty

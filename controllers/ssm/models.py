@@ -215,7 +215,11 @@ class SSMModel:
 
     def local_at(self, q) -> LocalSSM:
         """The local model at grid coordinates q (g,) (or a batch (K, g))."""
-        c = self.coefficients(q)
+        return self.local_from(self.coefficients(q))
+
+    def local_from(self, c: dict) -> LocalSSM:
+        """The local model of the coefficients ``c`` (:meth:`coefficients` of one query or
+        a batch)."""
         return LocalSSM(c["V"], c["W"], c["R"], c["B"], c["u_s"], c["y_s"], self.C_,
                         self.exps_w_, self.exps_r_, self.dt_)
 
