@@ -820,20 +820,47 @@ def prism_pass(v, tets, vol, trace, hvec, pnodes, pslot, pvol, lam, kscale, ab, 
             if na < n_fixed:
                 continue
             fa = 3 * (na - n_fixed)
-            for B in range(A, 6):
+            a0, a1, a2 = c * b[A, 0], c * b[A, 1], c * b[A, 2]
+            b0, b1, b2 = b[A, 0], b[A, 1], b[A, 2]
+            base = fa * ld                      # the diagonal block's lower triangle
+            ab[base] += a0 * b0
+            ab[base + 1] += a1 * b0
+            ab[base + 2] += a2 * b0
+            ab[base + ld] += a1 * b1
+            ab[base + ld + 1] += a2 * b1
+            ab[base + 2 * ld] += a2 * b2
+            for B in range(A + 1, 6):
                 nb_ = pnodes[p, B]
                 if nb_ < n_fixed:
                     continue
                 fb = 3 * (nb_ - n_fixed)
-                for i in range(3):
-                    for k in range(3):
-                        val = c * b[A, i] * b[B, k]
-                        I = fa + i
-                        J = fb + k
-                        if I >= J:
-                            ab[J * ld + I - J] += val
-                        elif A != B:
-                            ab[I * ld + J - I] += val
+                e0, e1, e2 = b[B, 0], b[B, 1], b[B, 2]
+                if fa > fb:     # entry (fa + i, fb + k) in column fb + k
+                    base = fb * ld + fa - fb
+                    ab[base] += a0 * e0
+                    ab[base + 1] += a1 * e0
+                    ab[base + 2] += a2 * e0
+                    base += ld - 1
+                    ab[base] += a0 * e1
+                    ab[base + 1] += a1 * e1
+                    ab[base + 2] += a2 * e1
+                    base += ld - 1
+                    ab[base] += a0 * e2
+                    ab[base + 1] += a1 * e2
+                    ab[base + 2] += a2 * e2
+                else:           # entry (fb + k, fa + i) in column fa + i
+                    base = fa * ld + fb - fa
+                    ab[base] += a0 * e0
+                    ab[base + 1] += a0 * e1
+                    ab[base + 2] += a0 * e2
+                    base += ld - 1
+                    ab[base] += a1 * e0
+                    ab[base + 1] += a1 * e1
+                    ab[base + 2] += a1 * e2
+                    base += ld - 1
+                    ab[base] += a2 * e0
+                    ab[base + 1] += a2 * e1
+                    ab[base + 2] += a2 * e2
     return energy
 
 
