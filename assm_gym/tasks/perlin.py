@@ -64,6 +64,11 @@ class UnitSignals:
     def __call__(self, s) -> np.ndarray:
         s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
         cells = self.n_cells + 1
-        out = [p((self.n_cells * s + phi) / cells) - p(phi / cells)
-               for p, phi in zip(self.noises, self.phases)]
+        flat = s.reshape(-1)
+        out = []
+        for p, phi in zip(self.noises, self.phases):
+            # the noise at the samples and at the start in one call (elementwise: the
+            # same values as two calls)
+            v = p(np.append((self.n_cells * flat + phi) / cells, phi / cells))
+            out.append((v[:-1] - v[-1]).reshape(s.shape))
         return np.stack(out, axis=-1) / self.scale
