@@ -212,6 +212,7 @@ class DirectQP:
         self.stalls = 0             # OSQP solves in a row that did not finish
         self.tight_solves = 0       # solves re-run to the tight tolerance (polish failed)
         self.scaled_solves = 0      # solves the unscaled OSQP did not polish, re-run scaled
+        self._unscaled_stalls = 0   # solves the unscaled OSQP did not finish
         # a coarse ADMM tolerance is enough where polishing succeeds (it returns the
         # active-set solution); ``tight`` is the tolerance of a re-solve where it does not
         tight = opts.pop("tight", None)
@@ -286,6 +287,12 @@ class DirectQP:
                 return res.x, res.info.obj_val
             if not last:
                 self.scaled_solves += 1
+                if not done:
+                    # a problem ADMM does not finish unscaled (TPWL's stall OSQP at every
+                    # solve): after two, the episode's solves go to the scaled OSQP alone
+                    self._unscaled_stalls += 1
+                    if self._unscaled_stalls >= 2:
+                        self._slots = self._slots[-1:]      # (this loop goes on to it)
         return None
 
     def _solve_slot(self, slot, Px, qv, Ax, l, u, x0, tight):
