@@ -239,9 +239,12 @@ class MPC(Controller):
         elif qp.solver == "OSQP":
             # ADMM to 1e-3, then polishing (an active-set solve) gives the exact solution:
             # the same inputs as ADMM to 1e-6 on the trunk (|du| = 0 over 200 steps) at a
-            # tenth of the iterations; a failed polish re-solves to 1e-6 (``tight``)
+            # tenth of the iterations; a failed polish re-solves to 1e-6 (``tight``). OSQP
+            # runs without its Ruiz scaling first, scaled only where that does not polish
+            # (``unscaled_first``, :class:`.qp.DirectQP`; issue 29)
             default = {"eps_abs": 1e-3, "eps_rel": 1e-3, "max_iter": 10000, "polishing": True,
-                       "warm_starting": True, "tight": {"eps_abs": 1e-6, "eps_rel": 1e-6}}
+                       "warm_starting": True, "tight": {"eps_abs": 1e-6, "eps_rel": 1e-6},
+                       "unscaled_first": True}
         self._solver_opts = {**default, **(qp.solver_opts or {})}
         self.privileged = bool(model.privileged)
         self.name = name or f"mpc-{model.variant}"
@@ -443,7 +446,16 @@ class MPC(Controller):
             self._hist.extend([y_obs] * self._hist.maxlen)   # pad with the first sample
         else:
             self._hist.append(y_obs)
-        loc, r0 = m.localise(np.asarray(self._hist), spec)
+        gamma = self._targets(float(info["time"]))
+        target_cost = self.settings.cost.input_cost == "target"
+        u_t = None
+        if target_cost and hasattr(m, "localise_and_static"):
+            # the local model and the static inputs at the targets from one evaluation of
+            # the model's interpolated coefficients
+            loc, r0, u_t = m.localise_and_static(np.asarray(self._hist), spec, gamma)
+            u_t = None if u_t is None else np.asarray(u_t, float)
+        else:
+            loc, r0 = m.localise(np.asarray(self._hist), spec)
         if self.settings.estimate.observer == "ekf":
             r0 = self._filter(loc, r0, spec.split(obs)[0])
         elif self.settings.estimate.observer == "mhe":
@@ -468,9 +480,9 @@ class MPC(Controller):
             d = spec.split(obs)[0] - z0
             if np.all(np.isfinite(d)):
                 self._z_offset = d
-        gamma = self._targets(float(info["time"]))
-        if self.settings.cost.input_cost == "target":
-            u_t = np.asarray(m.static_inputs(gamma), float)
+        if target_cost:
+            if u_t is None:
+                u_t = np.asarray(m.static_inputs(gamma), float)
             ok = np.all(np.isfinite(u_t), axis=1)
             self._u_target = np.clip(np.where(ok[:, None], u_t, u_s), lo, hi)
         delta, omega = scp.trust_region, scp.penalty
