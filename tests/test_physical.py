@@ -354,7 +354,8 @@ def test_trunk_bending_pair_scales_with_sqrt_E_and_damping():
 # ------------------------------------------- the default is today's physics, bit for bit
 @pytest.mark.parametrize("name, env_id, seed, noise, rel", [
     ("koopman-lqr", "assm_gym/DoublePendulum-Track-v0", 0, "none", 0.0),
-    ("koopman-lqr", "assm_gym/Trunk-Figure8-v0", 0, "none", 0.0),
+    # the trunk's kernels sum in their own order (fem.py's envelope Cholesky): rounding only
+    ("koopman-lqr", "assm_gym/Trunk-Figure8-v0", 0, "none", 1e-9),
     # the arms' last bits depend on numpy's SIMD pow in the damper (tests/test_arms.py)
     ("koopman-lqr", "assm_gym/ShortArm-Trifolium-v0", 2, "paper", 1e-12)])
 def test_default_envs_reproduce_the_committed_reference(name, env_id, seed, noise, rel):
