@@ -107,6 +107,13 @@ def _dense(a) -> np.ndarray:
 
 
 # -- the FE systems TPWL reduces ----------------------------------------------------------------
+def _structure(fingerprint: str) -> tuple:
+    """The mesh and formulation fields of a TrunkFE fingerprint (``mesh|E|nu|m|rayleigh|g|
+    volumetric|lumping``), without the material ones."""
+    f = fingerprint.split("|")
+    return (f[0],) + tuple(f[5:]) if len(f) >= 8 else tuple(f)
+
+
 class TrunkFE:
     """The trunk seen as TPWL needs it: free DOFs, their matrices at the current state.
 
@@ -273,9 +280,12 @@ class TPWLModel:
             raise ValueError("TPWL reads the simulator's full FE state: it needs a privileged "
                              "spec (spec.robot)")
         fe = TrunkFE(spec.robot)
-        if fe.n_q != len(self.x_ref) or (self.fingerprint and fe.fingerprint != self.fingerprint):
-            raise ValueError("the episode's trunk is not the FE model this TPWL set was built "
-                             "on (mesh or material differ); rebuild it (python -m baselines.tpwl)")
+        # the mesh and the FE formulation must be the set's; the material (E, nu, mass,
+        # damping) may differ: that is model mismatch (the leaderboard's mismatch condition)
+        if fe.n_q != len(self.x_ref) or (self.fingerprint and
+                                         _structure(fe.fingerprint) != _structure(self.fingerprint)):
+            raise ValueError("the episode's trunk is not the FE mesh or formulation this TPWL set "
+                             "was built on; rebuild it (python -m baselines.tpwl)")
 
     def localise(self, history, spec):
         """(the TPWL set as a local model, r0 from the simulator's full state now)."""

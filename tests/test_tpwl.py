@@ -200,3 +200,27 @@ def test_tpwl_mpc_takes_its_own_row(monkeypatch):
     monkeypatch.setitem(TABLE, key, row)
     s = tpwl.tpwl_mpc("assm_gym/Trunk-PacmanObstacles-v0", preset="tuned").settings
     assert s.obstacles.obstacle_margin == 0.321 and s.cost.input_cost == "total"
+
+
+def test_tpwl_runs_on_a_drawn_trunk_and_refuses_another_mesh():
+    """Under the mismatch condition the trunk's material is drawn (E, rho, damping): TPWL,
+    built on the nominal trunk, plans with its nominal set (model mismatch), while a trunk
+    of another FE formulation is still refused."""
+    import gymnasium as gym
+
+    import assm_gym  # noqa: F401
+    from controllers import EpisodeSpec
+
+    env_id = "assm_gym/Trunk-Figure8-v0"
+    env = gym.make(env_id, randomize={"E": 0.2, "rho": 0.1, "damping": 0.3})
+    obs, info = env.reset(seed=0)
+    assert info["physical"]["E"] != 450.0
+    ctrl = tpwl.tpwl_mpc(env_id)
+    ctrl.reset(EpisodeSpec.from_env(env, privileged=True))
+    for _ in range(3):
+        obs, _, term, _, info = env.step(ctrl.act(obs, info))
+        assert not term
+    env.close()
+    m = tpwl.load_tpwl()
+    assert tpwl._structure(m.fingerprint.replace("|E450", "|E500")) == tpwl._structure(m.fingerprint)
+    assert tpwl._structure(m.fingerprint.replace("|prism|", "|tet|")) != tpwl._structure(m.fingerprint)
