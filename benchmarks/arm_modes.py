@@ -22,7 +22,9 @@ as much of the tip's velocity as the first). Beside it, the Euler-Bernoulli freq
 Prints one table per (arm, static input) and ends with ``name=value`` lines: per arm the
 rest state's bending pairs, ``<arm>_mode<k>_re``, ``<arm>_mode<k>_im`` (k = 1, 2: the first
 and second bending pairs, the mean over the two bending planes), ``<arm>_mode<k>_tip_share``
-and ``<arm>_mode<k>_velocity_share`` (k = 1 .. 4).
+and ``<arm>_mode<k>_velocity_share`` (k = 1 .. 4, the pairs below 0.9 of the 0.02 s
+sampling's Nyquist frequency: the short arm's third pair, 154 rad/s by Euler-Bernoulli, is
+not resolved).
 Results: benchmarks/results/arm_modes.txt (written with ``--write``).
 """
 from __future__ import annotations
@@ -75,9 +77,10 @@ def pulse_responses(robot, u_s, pulse: float, t_free: float) -> list[np.ndarray]
     return out
 
 
-def modes(responses, dt: float, n_show: int = 8):
-    """(eigenvalues [1/s], tip shares, tip-velocity shares) of the slowest modes (upper
-    half-plane, slowest first) of the responses' DMD on two copies of every node position."""
+def modes(responses, dt: float, n_show: int = 16):
+    """(eigenvalues [1/s], tip shares, tip-velocity shares) of the ``n_show`` slowest modes
+    (upper half-plane, slowest first, tip share above 1e-4) of the responses' DMD on two
+    copies of every node position."""
     Ys = [np.concatenate([X[:-1], X[1:]], axis=1) for X in responses]
     scale = max(np.abs(Y).max() for Y in Ys)
     lam, Phi, _, amp = dmd([Y / scale for Y in Ys], dt)
@@ -131,11 +134,13 @@ def main(argv=None) -> int:
             tip = robot.static_tip(u)
             say(f"static input {i} (|u| max {np.abs(u).max():.1f} N m, tip {np.round(tip, 3).tolist()} m):")
             say("  eigenvalue [1/s]        | tip share | velocity share")
-            for l, s, v in zip(lam, share, vel):
+            for l, s, v in list(zip(lam, share, vel))[:10]:
                 say(f"  {l.real:8.3f} {l.imag:+8.3f}i  | {s:9.4f} | {v:.4f}")
             if i == 0:
                 # bending pairs 3 and 4 (beyond Euler-Bernoulli's table: 7.0 times the third)
                 wanted = eb + [eb[2] * (10.9955 / 7.8548) ** 2]
+                # only pairs below 0.9 of the sampling's Nyquist frequency are resolved
+                wanted = [w for w in wanted if w < 0.9 * math.pi / robot.dt]
                 for k, (l, s, v) in enumerate(bending_pairs(lam, share, vel, wanted), start=1):
                     heads += [f"{name}_mode{k}_re={l.real:.4g}", f"{name}_mode{k}_im={l.imag:.4g}",
                               f"{name}_mode{k}_tip_share={s:.4g}", f"{name}_mode{k}_velocity_share={v:.4g}"]

@@ -47,7 +47,7 @@ from baselines.koopman import load_koopman  # noqa: E402
 from controllers import run_episode  # noqa: E402
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
 from controllers.mpc import closed_loop  # noqa: E402
-from controllers.ssm import load_dataset  # noqa: E402
+from controllers.ssm import load_dataset, load_model  # noqa: E402
 from controllers.ssm.learning import learn  # noqa: E402
 from controllers.ssm.validate import controlled_test_run  # noqa: E402
 from model_vs_koopman import kstep_errors  # noqa: E402
@@ -122,7 +122,6 @@ def main(argv=None) -> int:
                 model.save(path)
                 ise = []
                 for seed in args.closed_loop:
-                    from controllers.ssm import load_model
                     r = run_episode(ASSMMPC(load_model(path), row.settings), ENV, seed=seed)
                     ise.append(np.inf if r.diverged else r.metrics["ise"])
                 print(f"  closed loop (seeds {args.closed_loop}): ISE " + " ".join(f"{x:.4g}" for x in ise))
