@@ -12,26 +12,12 @@ from pathlib import Path
 import pytest
 
 from controllers import run_episode
-from leaderboard import backends, cli, external, manifest, reference
+from leaderboard import cli, external, manifest, reference
 from leaderboard.entries import ENTRIES
 
 ROOT = Path(__file__).resolve().parent.parent
 PENDULUM = "assm_gym/DoublePendulum-Track-v0"
 SHORT = ["--envs", "DoublePendulum-Track-v0", "--max-steps", "40", "--noise", "none"]
-
-
-@pytest.fixture
-def counted(monkeypatch):
-    """The episodes the local backend runs (joblib with n_jobs=1 runs in-process)."""
-    calls = []
-    real = backends.run_job
-
-    def run_job(job):
-        calls.append(job)
-        return real(job)
-
-    monkeypatch.setattr(backends, "run_job", run_job)
-    return calls
 
 
 def _io(tmp_path, out="out"):

@@ -31,18 +31,11 @@ SCORES = ["ise", "normalised_ise", "rmse", "violation_ratio", "max_violation", "
 
 
 @pytest.fixture
-def counted(monkeypatch):
-    """Count the episodes the local backend runs (joblib with n_jobs=1 runs in-process)."""
-    calls = []
-    real = backends.run_job
-
-    def run_job(job):
-        calls.append(job)
-        return real(job)
-
-    monkeypatch.setattr(backends, "run_job", run_job)
+def counted(counted, monkeypatch):
+    """The shared episode counter (tests/conftest.py), with this module's test env given
+    a feedback-noise bound."""
     monkeypatch.setitem(entries.NOISE, ENV, NOISE)
-    return calls
+    return counted
 
 
 @pytest.fixture(autouse=True)

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import step_jacobian
 
 from assm_gym.robots import make_robot
 
@@ -29,17 +30,7 @@ def test_damping_dissipates():
 
 def test_linearised_frequencies_match_analytic():
     r = make_robot("double_pendulum", damping=0.0)
-    h = 1e-6
-    J = np.zeros((4, 4))
-    for j in range(4):
-        cols = []
-        for sgn in (1, -1):
-            x = np.zeros(4)
-            x[j] = sgn * h
-            r.state = x
-            r.step(np.zeros(2))
-            cols.append(r.state)
-        J[:, j] = (cols[0] - cols[1]) / (2 * h)
+    J = step_jacobian(r)
     omega = np.sort(np.abs(np.angle(np.linalg.eigvals(J))) / r.dt)[::2]
     g = 9.8  # analytic: omega^2 = (g / l) (3 -/+ 6 / sqrt 7) for two uniform rods
     expected = np.sqrt(g * (3 + np.array([-1, 1]) * 6 / math.sqrt(7)))

@@ -7,6 +7,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import step_jacobian
 
 import assm_gym  # noqa: F401
 from assm_gym.robots import ROBOTS, make_robot
@@ -167,21 +168,6 @@ def test_draws_do_not_recompile_kernels():
 
 
 # ---------------------------------------------- the physics when perturbed: the pendulum
-def _step_jacobian(r):
-    """The control step's Jacobian at the hanging rest state (central differences)."""
-    h, J = 1e-6, np.zeros((4, 4))
-    for j in range(4):
-        cols = []
-        for sgn in (1, -1):
-            x = np.zeros(4)
-            x[j] = sgn * h
-            r.state = x
-            r.step(np.zeros(2))
-            cols.append(r.state)
-        J[:, j] = (cols[0] - cols[1]) / (2 * h)
-    return J
-
-
 @pytest.mark.parametrize("physical", [{"l1": 1.44, "l2": 1.44}, {"m1": 1.3, "m2": 1.3},
                                       {"m1": 0.7, "m2": 1.6, "l1": 1.3, "l2": 0.6, "damping": 2.0}])
 def test_pendulum_small_oscillations_follow_the_lagrangian(physical):
@@ -198,12 +184,12 @@ def test_pendulum_small_oscillations_follow_the_lagrangian(physical):
     Mi = np.linalg.inv(M)
     A = np.block([[np.zeros((2, 2)), np.eye(2)], [-Mi @ K, -Mi @ C]])
     expected = np.sort_complex(np.exp(np.linalg.eigvals(A) * r.dt))
-    got = np.sort_complex(np.linalg.eigvals(_step_jacobian(r)))
+    got = np.sort_complex(np.linalg.eigvals(step_jacobian(r)))
     np.testing.assert_allclose(got, expected, rtol=1e-6)
     # and the undamped frequencies against the paper's closed form, scaled
     r0 = make_robot("double_pendulum", damping=0.0, physical={k: v for k, v in physical.items()
                                                               if k != "damping"})
-    w = np.sort(np.abs(np.angle(np.linalg.eigvals(_step_jacobian(r0)))) / r0.dt)[::2]
+    w = np.sort(np.abs(np.angle(np.linalg.eigvals(step_jacobian(r0)))) / r0.dt)[::2]
     if physical.get("l1") == physical.get("l2") and "m1" not in physical:
         expected_w = np.sqrt(g / physical["l1"] * (3 + np.array([-1, 1]) * 6 / math.sqrt(7)))
         np.testing.assert_allclose(w, expected_w, rtol=1e-4)
