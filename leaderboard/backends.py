@@ -28,8 +28,8 @@ LOKY_RESTART = "A worker stopped while some jobs were given to the executor"
 
 def expected_seconds(jobs: list[Job]) -> list[float]:
     """Each job's expected worker time [s]: the committed full reference's mean wall time
-    of its (controller, env) pair, else of its env's episodes, else 5 s (the median
-    episode). Used only to order the work."""
+    of its (controller, env) pair, else of its env's episodes, else 5 s (a guess: about the mean
+    episode of the reference before issue 29). Used only to order the work."""
     from collections import defaultdict
 
     from .reference import REFERENCE, read_episodes
