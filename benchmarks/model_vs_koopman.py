@@ -74,8 +74,8 @@ VARIANTS = ("adiabatic", "first", "zeroth")
 
 def models_of(robot: str) -> dict:
     """The row's three SSM variants (as planning models) and the Koopman model."""
-    row = closed_loop(robot)
-    out = {v: SSMPlanningModel(load_pretrained(row.recipe, v, row.interpolation)) for v in VARIANTS}
+    rows = {v: closed_loop(robot, model=v) for v in VARIANTS}   # each variant's interpolation
+    out = {v: SSMPlanningModel(load_pretrained(r.recipe, v, r.interpolation)) for v, r in rows.items()}
     out["koopman"] = load_koopman(robot)
     return out
 

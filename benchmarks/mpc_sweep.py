@@ -115,9 +115,14 @@ GRID = {
                             input_cost=COSTS),
     "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
     "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
-    # the paper's 0.1 s horizon only: the long arm's episodes are the slowest
-    "long_arm": dict(horizon=[5], Ru=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
+    # the paper's 0.1 s horizon only: the long arm's episodes are the slowest; both
+    # interpolations of its static SSMs (issue 26: over the workspace-wide probing, MIDW's
+    # local weights and QPR's one quadratic differ most)
+    "long_arm": dict(horizon=[5], Ru=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS,
+                     interpolation=["qpr", "midw"]),
 }
+# the models that have an interpolation of static SSMs (the zeroth order is one SSM)
+INTERPOLATED = ("adiabatic", "first")
 # the random-target generator with fewer Perlin cells over a proportionally shorter
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
@@ -209,14 +214,16 @@ def model_costs(robot: str, model: str, costs) -> list[str]:
     return list(dict.fromkeys(c for c in (same.get(c, c) for c in costs) if c is not None))
 
 
-def model_mpc(robot: str, model: str, settings) -> MPC:
-    """The MPC of one model of the robot (the shipped file the leaderboard's entry uses)."""
+def model_mpc(robot: str, model: str, settings, interpolation: str = "-") -> MPC:
+    """The MPC of one model of the robot (the shipped file the leaderboard's entry uses;
+    ``interpolation`` "-": the closed-loop row's)."""
     if model == "koopman":
         return MPC(load_koopman(robot), settings, name="koopman-mpc")
     if model == "tpwl":
         return MPC(load_tpwl(), settings, name="tpwl")
-    row = closed_loop(robot)
-    return ASSMMPC(load_pretrained(row.recipe, model, row.interpolation), settings)
+    row = closed_loop(robot, model=model)
+    interp = row.interpolation if interpolation == "-" else interpolation
+    return ASSMMPC(load_pretrained(row.recipe, model, interp), settings)
 
 
 def _episode(robot, family, model, setting, task):
@@ -224,8 +231,9 @@ def _episode(robot, family, model, setting, task):
     if family == "obstacles":
         base = base.replace(horizon=OBSTACLE_HORIZON)
     t0, c0 = time.perf_counter(), time.process_time()
-    r = run_episode(model_mpc(robot, model, base.replace(**setting)), ENV[robot], seed=0,
-                    options={"task": task})
+    knobs = {k: v for k, v in setting.items() if k != "interpolation"}
+    mpc = model_mpc(robot, model, base.replace(**knobs), setting.get("interpolation", "-"))
+    r = run_episode(mpc, ENV[robot], seed=0, options={"task": task})
     m = r.metrics
     return {"model": model, **setting, "seed": task.seed, "ise": m["ise"],
             "max_violation": m["max_violation"], "violation_ratio": m["violation_ratio"],
@@ -357,6 +365,8 @@ def main(argv=None) -> None:
     jobs = []
     for m in models:
         g = dict(grid, input_cost=model_costs(args.robot, m, grid["input_cost"]))
+        if "interpolation" in g and m not in INTERPOLATED:
+            g["interpolation"] = ["-"]          # none to choose: run once
         jobs += [(args.robot, args.family, m, dict(zip(keys, vals)), t)
                  for vals in itertools.product(*g.values()) for t in tasks]
     t0, c0 = time.perf_counter(), time.process_time()

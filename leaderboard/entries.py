@@ -113,7 +113,8 @@ def _assm_mpc(variant: str, recipe: str | None = None, preset: str = "tuned"):
                               name=name)
 
     def files(env_id: str) -> list[Path]:
-        _, _, row = _row(env_id)
+        robot, family = env_family(env_id)
+        row = closed_loop(robot, family, preset, model=variant)   # the variant's own file
         return [pretrained_path(recipe or row.recipe, variant, row.interpolation)]
     return factory, files
 

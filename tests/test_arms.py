@@ -444,3 +444,29 @@ def test_spiral_precomputed_arc_lengths_give_the_constant_speed_track():
     steps = np.linalg.norm(np.diff(task(t), axis=0), axis=-1)
     assert np.ptp(steps) < 1e-3 * steps.mean()
     assert task(0.3 * task.duration).shape == (3,)
+
+
+def test_workspace_static_points_reach_the_rim_that_a_latin_hypercube_misses():
+    """The long arm's probing preset (``static="workspace"``): the chosen static tips reach
+    polar angles that as many Latin-hypercube inputs do not, each input lies in the box
+    and is the smallest that holds its tip (the static map is one branch), and the tips
+    are spread (farthest-point sampling: no two closer than a tenth of the spread)."""
+    from controllers.ssm.probing import static_inputs, workspace_inputs
+    from controllers.ssm.signals import latin_hypercube
+    robot = make_robot("long_arm")
+    rng = np.random.default_rng(3)
+    U = workspace_inputs(robot, 8, 160, rng)
+    assert U.shape == (8, robot.n_u) and np.all(np.abs(U) <= robot.torque_limit + 1e-9)
+    tips = np.stack([robot.static_tip(u) for u in U])
+    polar = lambda z: np.degrees(np.arctan2(np.hypot(z[..., 0], z[..., 1]), z[..., 2]))
+    lhs = robot.u_low + (robot.u_high - robot.u_low) * (latin_hypercube(160, robot.n_u, rng) + 1) / 2
+    lhs_polar = polar(np.stack([robot.static_tip(u) for u in lhs]))
+    assert polar(tips).max() > lhs_polar.max() + 5.0 > 45.0
+    d = np.linalg.norm(tips[:, None] - tips[None], axis=-1)[np.triu_indices(8, 1)]
+    assert d.min() > 0.1 * d.max()
+    for u, z in zip(U[:2], tips[:2]):          # no smaller input holds the same tip
+        assert np.linalg.norm(robot.static_input(z, u0=0.5 * u)) >= np.linalg.norm(u) - 1e-2 * robot.torque_limit
+    # the preset: the origin first, then the workspace points
+    from controllers.ssm.probing import preset
+    W = static_inputs(robot, preset("long_arm", n_static=4, candidates=40), np.random.default_rng(0))
+    assert W.shape == (4, robot.n_u) and not W[0].any() and np.all(np.abs(W[1:]).max(1) > 1.0)

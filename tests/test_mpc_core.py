@@ -107,7 +107,8 @@ def test_every_model_has_its_own_row_and_none_borrows_another():
         want = {"adiabatic", "first", "zeroth", "koopman"} | ({"tpwl"} if robot == "trunk"
                                                              else set())
         assert set(row) == want, (robot, family, preset)
-        assert len({(c.recipe, c.interpolation) for c in row.values()}) == 1   # one aSSM per row
+        assert len({c.recipe for c in row.values()}) == 1   # one learned aSSM per row
+        assert {c.interpolation for c in row.values()} <= {"qpr", "midw"}   # each variant its own
         for model, c in row.items():
             assert closed_loop(robot, family, preset, model) is c
     with pytest.raises(KeyError, match="tpwl model on short_arm"):

@@ -132,17 +132,21 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
         koopman=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total", tip_offset=True)),
     ("short_arm", "free", "paper"): _paper("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8),
                                            koopman_Ru=1.5),
-    # benchmarks/results/mpc_sweep_long_arm_free_summary.csv: horizon 5 (the paper's 0.1 s)
-    # x Ru {1e-2 .. 1e-6} x input cost {total, target}, seeds 101-105; median ISE [m^2 s]
-    # (IQR / median, seeds that can be left out without changing the choice): aSSM 0.365
-    # (0.40, 5/5), first 0.715 (0.13, 5/5), zeroth 11.2 (2.3, 2/5: Ru 1e-3 .. 1e-6 within
-    # 1.22x of each other), Koopman 0.0194 (1.5, 5/5)
-    ("long_arm", "free", "tuned"): _row(
-        "long_arm_4d", "qpr",
-        adiabatic=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target", tip_offset=True),
-        first=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target", tip_offset=True),
-        zeroth=_s(horizon=5, Qz=100.0, Ru=1e-3, input_cost="target", tip_offset=True),
-        koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target", tip_offset=True)),
+    # benchmarks/results/mpc_sweep_long_arm_free_summary.csv (issue 26: the probing over the
+    # static workspace, every model relearned from it): horizon 5 (the paper's 0.1 s) x Ru
+    # {1e-2 .. 1e-6} x input cost {total, target} x interpolation {qpr, midw} (aSSM, first
+    # order), seeds 101-105; median ISE [m^2 s] (IQR / median, seeds that can be left out
+    # without changing the choice): aSSM 0.00755 with MIDW (1.6, 1/5: Ru 1e-4 within 1.02x),
+    # first 0.0158 with QPR (1.9, 5/5), zeroth 12.4 (3.1, 2/5, Ru on the grid's edge),
+    # Koopman 0.0156 (2.3, 5/5)
+    ("long_arm", "free", "tuned"): {
+        "adiabatic": ClosedLoop("long_arm_4d", "midw", _s(horizon=5, Qz=100.0, Ru=1e-5,
+                                                          input_cost="total", tip_offset=True)),
+        "first": ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-5,
+                                                     input_cost="total", tip_offset=True)),
+        **_row("long_arm_4d", "midw",
+               zeroth=_s(horizon=5, Qz=100.0, Ru=1e-6, input_cost="target", tip_offset=True),
+               koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target", tip_offset=True))},
     ("long_arm", "free", "paper"): _paper("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5),
                                           koopman_Ru=0.01),
 }

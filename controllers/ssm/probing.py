@@ -54,12 +54,15 @@ PRESETS: dict[str, dict] = {
     "trunk": dict(static="levels", n_static=25, levels=[0.0, 100.0, 250.0], n_decays=10,
                   n_test=2, t_decay=2.5, t_push=0.3, push=0.3, t_ctrl=6.0, delta=50.0,
                   knot_dt=0.1, t_large=30.0, delta_large=250.0, settle=0.0),
-    # arms: static points uniform (Latin hypercube) in the calibrated input box; the
+    # arms: static points uniform (Latin hypercube) in the calibrated input box (short
+    # arm), or spread over the static workspace, its rim included (long arm, issue 26:
+    # its LHS points reached a polar angle of 38 deg, its random tracks go to 52 deg, and
+    # 90% of the aSSM MPC's ISE on the training seeds came from beyond 35 deg); the
     # controlled runs' |u_d| is 10% of the bound (4.5 of 45 N m, 2 of 20 N m)
     "short_arm": dict(static="random", n_static=60, n_decays=8, n_test=2, t_decay=2.5,
                       t_push=0.5, push=0.3, t_ctrl=10.0, delta=4.5, knot_dt=0.2,
                       t_large=40.0, delta_large="auto", settle=0.0),
-    "long_arm": dict(static="random", n_static=40, n_decays=8, n_test=2, t_decay=6.0,
+    "long_arm": dict(static="workspace", n_static=40, n_decays=8, n_test=2, t_decay=6.0,
                      t_push=1.0, push=0.3, t_ctrl=15.0, delta=2.0, knot_dt=0.5,
                      t_large=40.0, delta_large="auto", settle=0.0),
 }
@@ -71,7 +74,8 @@ GENERIC = dict(static="random", n_static=16, n_decays=3, n_test=1, t_decay=5.0, 
 def preset(robot_name: str, **overrides) -> dict:
     """The probing parameters for ``robot_name`` with ``overrides`` applied."""
     p = dict(PRESETS.get(robot_name, GENERIC))
-    unknown = set(overrides) - set(p) - {"n_static", "levels", "grid", "half_width"}
+    unknown = set(overrides) - set(p) - {"n_static", "levels", "grid", "half_width", "static",
+                                         "candidates"}
     if unknown:
         raise ValueError(f"unknown probing parameters {sorted(unknown)}")
     p.update({k: v for k, v in overrides.items() if v is not None})
@@ -100,11 +104,46 @@ def static_inputs(robot, params: dict, rng: np.random.Generator) -> np.ndarray:
     elif kind == "random":
         n = int(params["n_static"]) - 1
         U = robot.u_low + (robot.u_high - robot.u_low) * (latin_hypercube(n, robot.n_u, rng) + 1) / 2
+    elif kind == "workspace":
+        U = workspace_inputs(robot, int(params["n_static"]) - 1,
+                             int(params.get("candidates", 0)) or None, rng)
     else:
         raise ValueError(f"unknown static-point scheme {kind!r}")
     U = np.stack([robot.check_input(u)[0] for u in U]) if len(U) else U.reshape(0, robot.n_u)
     U = U[np.any(np.abs(U) > 1e-12, axis=1)]        # the origin appears once, first
     return np.concatenate([zero, U])
+
+
+def workspace_inputs(robot, n: int, n_candidates: int | None, rng: np.random.Generator
+                     ) -> np.ndarray:
+    """n static inputs (n, n_u) whose static tips cover the robot's static workspace.
+
+    A Latin hypercube of the input box puts few tips near the workspace's rim: the rim
+    needs couples that agree along the arm, which independent uniform components rarely
+    do (the long arm's 40 LHS points reach a polar angle of 38 deg; its random tracks go
+    to 52 deg). So: candidate inputs, half Latin hypercube, half sign patterns in
+    {-1, 0, 1}^n_u of the box's half range times a uniform scale (the box's vertices,
+    edge midpoints and faces' centres, drawn towards the centre); their static tips; n
+    of them chosen by farthest-point sampling in tip space from the origin's tip (so
+    the rim and the interior are covered evenly); then each chosen tip's smallest input
+    (``robot.static_input``, started at its candidate), so the static map u_s(z) the
+    models interpolate over the tip is one smooth branch of the redundant inputs.
+    ``n_candidates`` defaults to 50 n.
+    """
+    if n <= 0:
+        return np.zeros((0, robot.n_u))
+    m = 50 * n if n_candidates is None else int(n_candidates)
+    half, mid = 0.5 * (robot.u_high - robot.u_low), 0.5 * (robot.u_high + robot.u_low)
+    lhs = latin_hypercube(m - m // 2, robot.n_u, rng)
+    signs = rng.integers(-1, 2, size=(m // 2, robot.n_u)) * rng.uniform(0, 1, (m // 2, 1))
+    C = mid + half * np.concatenate([lhs, signs])
+    tips = np.stack([robot.static_tip(u) for u in C])
+    chosen, d = [], np.linalg.norm(tips - robot.static_tip(np.zeros(robot.n_u)), axis=1)
+    for _ in range(min(n, m)):
+        i = int(np.argmax(d))
+        chosen.append(i)
+        d = np.minimum(d, np.linalg.norm(tips - tips[i], axis=1))
+    return np.stack([robot.static_input(tips[i], u0=C[i]) for i in chosen])
 
 
 # -- episodes (run in worker processes) ----------------------------------------------------------
@@ -295,7 +334,8 @@ def _kv(s: str):
         return k, v
 
 
-_OPTIONS = ("n_static", "n_decays", "n_test", "t_decay", "t_push", "push", "t_ctrl", "delta",
+STATIC_SCHEMES = ("random", "workspace", "levels", "pendulum_grid")
+_OPTIONS = ("static", "n_static", "n_decays", "n_test", "t_decay", "t_push", "push", "t_ctrl", "delta",
             "knot_dt", "t_large", "grid", "delta_large")
 
 
@@ -338,6 +378,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="joblib backend (loky, threading, ray, dask); default loky")
     ap.add_argument("--robot-kw", action="append", default=[], metavar="KEY=VALUE",
                     help="robot constructor argument (JSON value), repeatable")
+    ap.add_argument("--static", choices=STATIC_SCHEMES, default=None,
+                    help="how the static inputs are chosen: random (a Latin hypercube of the "
+                         "input box), workspace (static tips spread over the static workspace, "
+                         "its rim included: workspace_inputs), levels (the trunk's cable "
+                         "levels), pendulum_grid (a grid of static angles); default: the "
+                         "robot's preset")
     for name, typ, hlp in [("n-static", int, "number of static points incl. the origin"),
                            ("n-decays", int, "decays per static point"),
                            ("n-test", int, "of which test decays"),
@@ -365,7 +411,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     out = Path(args.out or f"data/{args.robot}_s{args.seed}.npz")
     over = {k.replace("-", "_"): getattr(args, k.replace("-", "_")) for k in
-            ["n-static", "n-decays", "n-test", "t-decay", "t-push", "push", "t-ctrl", "delta",
+            ["static", "n-static", "n-decays", "n-test", "t-decay", "t-push", "push", "t-ctrl", "delta",
              "knot-dt", "t-large", "grid"]}
     if args.delta_large is not None:
         over["delta_large"] = args.delta_large if args.delta_large == "auto" else float(args.delta_large)
