@@ -480,3 +480,22 @@ def test_a_spectral_chart_model_round_trips_and_the_cli_refuses_a_bad_tangent(pe
     assert np.allclose(np.sort_complex(spec), np.sort_complex(svd), rtol=0.05)
     with pytest.raises(SystemExit):
         learn_main([str(pendulum_data), "-o", str(tmp_path), "--tangent", "dmd"])
+
+
+def test_midw_one_query_is_the_batch_to_the_bit():
+    """The MPC's one-query MIDW path (no batch indexing) gives the batch's weights to the
+    bit, on nodes, between them and far off, and the model's coefficients use one set of
+    weights for the interpolated coefficients and the static forcing without changing them."""
+    from controllers.ssm.pretrained import load_pretrained
+    rng = np.random.default_rng(0)
+    Q, Z = rng.normal(size=(40, 3)), rng.normal(size=(40, 7))
+    m = MIDW().fit(Q, Z)
+    queries = [Q[5], Q[5] + 1e-14, rng.normal(size=3) * 50.0] + list(rng.normal(size=(300, 3)))
+    for q in queries:
+        np.testing.assert_array_equal(m.weights(q), m.weights(q[None])[0])
+    model = load_pretrained("long_arm_4d", "adiabatic", "midw")
+    q = model.q_nodes_[3] + 0.01
+    w = model._t_weights(q)
+    np.testing.assert_array_equal(w, model._interp.weights(q))
+    np.testing.assert_array_equal(model.coefficients(q)["R"],
+                                  model._interp(q)[model._slices["R"][0]].reshape(model._slices["R"][1]))

@@ -33,6 +33,8 @@ class MIDW:
     def weights(self, q) -> np.ndarray:
         """The convex weights a (K, N) of the queries q (K, g) (or (N,) for one query)."""
         q = np.asarray(q, dtype=float)
+        if q.ndim == 1 and self.radius is None:
+            return self._weights_one(q)
         single = q.ndim == 1
         q = np.atleast_2d(q)
         N = self.Q_.shape[0]
@@ -51,6 +53,25 @@ class MIDW:
         a = np.zeros_like(d)
         np.put_along_axis(a, nn, w, axis=1)
         return a[0] if single else a
+
+    def _weights_one(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`weights` of one query (N,), the same arithmetic without the batch's
+        index juggling (the MPC asks for one query a step; equal to the bit, tested)."""
+        d = np.linalg.norm(q - self.Q_, axis=-1)
+        nn = np.argsort(d)[:min(self.k, len(d))]
+        dn = d[nn]
+        R = dn[-1]
+        a = np.zeros_like(d)
+        hit = dn <= 1e-12 * max(1.0, R)
+        if hit.any():
+            w = hit.astype(float)
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                w = (np.maximum(0.0, R - dn) / (R * dn)) ** self.l
+            if not np.isfinite(w).all() or w.sum() <= 0:
+                w = np.ones_like(dn)
+        a[nn] = w / w.sum()
+        return a
 
     def __call__(self, q) -> np.ndarray:
         return self.weights(q) @ self.Z_

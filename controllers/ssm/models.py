@@ -38,7 +38,7 @@ import numpy as np
 from . import kernels, model_io
 from .features import _evaluator, current_selector, monomial_exponents, rk4
 from .fitting import StaticFits, StaticSettings, fit_static
-from .interp import make_interpolant
+from .interp import MIDW, make_interpolant
 from .local import LocalSSM, Prediction
 
 VARIANTS = ("adiabatic", "first", "zeroth")
@@ -194,7 +194,12 @@ class SSMModel:
         q = np.asarray(q, float)
         out = self._fixed()
         if self._keys:
-            Z = self._interp(q)
+            w = None
+            if isinstance(self._interp, MIDW):   # linear in the node values: one set of
+                w = self._interp.weights(q)       # weights serves Z and the static forcing
+                Z = w @ self._interp.Z_
+            else:
+                Z = self._interp(q)
             batch = Z.shape[:-1]
             for k, (sl, shp) in self._slices.items():
                 out["B" if k == "B1" else k] = Z[..., sl].reshape(batch + shp)
@@ -206,7 +211,8 @@ class SSMModel:
                 # each node's forcing that would hold the local static state y_s(q),
                 # f_i = B_i u_s,i - A_i V_i^T (y_s(q) - y_s,i), interpolated; u_s = B(q)^+ f(q).
                 # Interpolating u_s itself mixes static inputs of unlike (redundant) points.
-                B, ys, w = out["B"], out["y_s"], self._t_weights(q)
+                B, ys = out["B"], out["y_s"]
+                w = self._t_weights(q) if w is None else w
                 u_s = kernels.taylor_static_input(
                     self._t_V, self._t_y, self._t_A, self._t_f, B.reshape((-1,) + B.shape[-2:]),
                     w.reshape(-1, w.shape[-1]), ys.reshape(-1, ys.shape[-1]))
