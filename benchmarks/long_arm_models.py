@@ -18,7 +18,8 @@ Per model:
   horizon N = 5): the tip at r0 (k = 0, the chart and lift), the offset-corrected k = 1 and
   k = N errors [mm], beside holding the tip still and the Koopman model;
 - with ``--closed-loop SEED ...``: the aSSM MPC with the long arm's row
-  (``controllers/mpc/settings.py``) on ``LongArm-Random-v0`` at those training seeds [m^2 s].
+  (``controllers/mpc/settings.py``: its settings and its interpolation) on
+  ``LongArm-Random-v0`` at those training seeds [m^2 s].
 
 Ends with ``name=value`` lines: ``<model>_test_nmte``, ``<model>_mode1_err``,
 ``<model>_mode2_err`` (relative; 1 where the model holds no such pair),
@@ -102,8 +103,8 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.models:
-            fitted = learn(data, ["adiabatic"], ["qpr"], **MODELS[name])
-            fits, model = fitted["_fits"], fitted["adiabatic_qpr"]
+            fitted = learn(data, ["adiabatic"], [row.interpolation], **MODELS[name])
+            fits, model = fitted["_fits"], fitted[f"adiabatic_{row.interpolation}"]
             nm = fits.test_nmte
             lam = fits.ssms[fits.origin].linear_spectrum()
             lam = lam[lam.imag > 0]

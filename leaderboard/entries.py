@@ -134,6 +134,32 @@ def _rl_file(env_id: str) -> list[Path]:
     return [agent_path(env_id)]
 
 
+# agents trained under drawn robots (assm-train --randomize, docs/mismatch.md), beside the
+# nominal ones: robot -> the shipped zip (its card beside it records the randomisation)
+RANDOMIZED_AGENTS = {"short_arm": "short_arm_randomized.zip"}
+
+
+def _rl_randomized_file(env_id: str) -> list[Path]:
+    from baselines.rl.agents import AGENTS_DIR
+    robot, _ = _family(env_id)
+    return [AGENTS_DIR / RANDOMIZED_AGENTS[robot]]
+
+
+def _rl_randomized(env_id: str) -> Controller:
+    from baselines.rl import make_rl_controller
+    return make_rl_controller(env_id, path=_rl_randomized_file(env_id)[0], name="sac-rl-randomized")
+
+
+def _rl_randomized_budget(env_id: str) -> str:
+    import json
+
+    from baselines.rl import budget
+    card = json.loads(_rl_randomized_file(env_id)[0].with_suffix(".json").read_text())
+    spec = ", ".join(f"{k} +-{100 * v:g}%" if isinstance(v, (int, float)) else f"{k} in {v}"
+                     for k, v in card["randomize"].items())
+    return f"{budget(card)}; robots drawn per episode ({spec})"
+
+
 def _koopman_file(env_id: str) -> list[Path]:
     return [KOOPMAN_MODELS / f"{_row(env_id)[0]}_koopman.npz"]
 
@@ -169,6 +195,9 @@ ENTRIES: dict[str, Entry] = {e.name: e for e in [
           models=lambda env_id: [TPWL_MODELS / "trunk_tpwl.npz"], quick=False),
     # SAC agents trained on each robot's random-target env (baselines/rl), one per robot
     Entry("sac-rl", _rl, TRACKS, budget=_rl_budget, family="RL", models=_rl_file),
+    # the short arm's agent trained on drawn robots (issue 28), for the mismatch condition
+    Entry("sac-rl-randomized", _rl_randomized, ("assm_gym/ShortArm-Trifolium-v0",),
+          budget=_rl_randomized_budget, family="RL", models=_rl_randomized_file, quick=False),
 ]}
 
 # ``--quick`` (README's ``make leaderboard``): every entry on these envs, full-length

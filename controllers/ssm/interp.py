@@ -41,7 +41,8 @@ class MIDW:
         k = min(self.k, N)
         d = np.linalg.norm(q[:, None, :] - self.Q_[None], axis=-1)        # (K, N)
         nn = np.argsort(d, axis=1)[:, :k]
-        dn = np.take_along_axis(d, nn, axis=1)
+        rows = np.arange(len(q))[:, None]
+        dn = d[rows, nn]
         R = dn[:, -1:] if self.radius is None else np.full((len(q), 1), float(self.radius))
         with np.errstate(divide="ignore", invalid="ignore"):
             w = (np.maximum(0.0, R - dn) / (R * dn)) ** self.l
@@ -51,7 +52,7 @@ class MIDW:
         w[bad] = 1.0
         w /= w.sum(axis=1, keepdims=True)
         a = np.zeros_like(d)
-        np.put_along_axis(a, nn, w, axis=1)
+        a[rows, nn] = w
         return a[0] if single else a
 
     def _weights_one(self, q: np.ndarray) -> np.ndarray:
