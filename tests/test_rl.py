@@ -103,8 +103,12 @@ def test_deployed_policy_sees_what_training_saw(tiny_run):
 @pytest.mark.skipif(not SHIPPED, reason="no shipped agent")
 @pytest.mark.parametrize("robot", SHIPPED)
 def test_shipped_agent_acts_on_every_track(robot):
+    """Every shipped zip (a robot's agent, or another of it such as short_arm_randomized)
+    acts on every track of its card's robot."""
+    path = AGENTS_DIR / f"{robot}.zip"
+    robot = json.loads(path.with_suffix(".json").read_text())["robot"]
     for track in ROBOTS[robot][1]:
-        policy = make_rl_controller(track)
+        policy = make_rl_controller(track, path=path)
         assert policy.card["robot"] == robot and policy.card["steps"] > 0
         spec, observations = _observations(track, 5)
         policy.reset(spec)

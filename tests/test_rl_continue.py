@@ -164,8 +164,10 @@ def test_assm_train_from_shipped(tmp_path, capsys):
 def test_every_shipped_agent_loads_for_training(robot, tmp_path):
     """Every shipped zip + card gives a model ready to train on: weights, optimiser states,
     step count and normalisation statistics (18 s for the four on a loaded 2-core machine)."""
-    shipped, card = load_agent(agent_path(robot))
-    model, _ = Trainer(robot, tmp_path, subprocess=False).load_for_training(agent_path(robot))
+    path = AGENT.parent / f"{robot}.zip"          # a robot's agent, or another of it
+    shipped, card = load_agent(path)
+    trainer = Trainer(card["robot"], tmp_path, subprocess=False, env_kwargs=card["env_kwargs"] or None)
+    model, _ = trainer.load_for_training(path)
     venv = model.get_env()
     try:
         assert model.num_timesteps == card["steps"] and model.replay_buffer.size() == 0
