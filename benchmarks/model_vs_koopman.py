@@ -62,7 +62,7 @@ from baselines.koopman import load_koopman  # noqa: E402
 from controllers import load_pretrained, run_episode  # noqa: E402
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
 from controllers.mpc import closed_loop  # noqa: E402
-from controllers.mpc.model import backward_euler, fit_start  # noqa: E402
+from controllers.mpc.model import backward_euler, fit_start, rollout  # noqa: E402
 from controllers.ssm.probing import preset  # noqa: E402
 from controllers.ssm.validate import controlled_test_run  # noqa: E402
 
@@ -96,11 +96,7 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dic
     w = U.shape[1]
     for t in starts:
         loc, r0 = pm.localise(_history(obs, t, pm.n_history), None)
-        rs = [np.asarray(r0, float)]
-        with np.errstate(all="ignore"):
-            for k in range(N):
-                rs.append(loc.step(rs[-1], U[t + k], dt))
-        rs = np.array(rs)
+        rs = rollout(loc, r0, U[t:t + N], dt)
         if not np.all(np.isfinite(rs)) or np.max(np.abs(rs)) > 1e12:
             raw.append(np.full(N + 1, np.inf))
             corr.append(np.full(N + 1, np.inf))

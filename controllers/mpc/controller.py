@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..base import Controller, EpisodeSpec
-from .model import PlanningModel, fit_start
+from .model import PlanningModel, fit_start, rollout
 from .qp import INF, CvxpyQP, DirectQP, weight_root
 
 INPUT_COSTS = ("total", "static", "target")
@@ -305,13 +305,7 @@ class MPC(Controller):
 
     def _rollout(self, loc, r0, U) -> np.ndarray:
         """r along U (N, n_u) from r0 under the local model, (N + 1, d)."""
-        rs = np.empty((len(U) + 1, r0.shape[0]))
-        rs[0] = r = r0
-        with np.errstate(all="ignore"):
-            for k, u in enumerate(U):
-                r = loc.step(r, u, self.spec.dt)
-                rs[k + 1] = r
-        return rs
+        return rollout(loc, r0, U, self.spec.dt)
 
     def _qp_data(self, lin, r0, r_ref, u_ref, gamma, delta, omega) -> dict | None:
         """The subproblem's data along (r_ref (N+1, d), u_ref (N, n_u)), or None if not finite."""

@@ -14,7 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["Linearisation", "LocalModel", "PlanningModel", "backward_euler", "fit_start",
-           "tips_along"]
+           "rollout", "tips_along"]
 
 
 @dataclass
@@ -94,13 +94,24 @@ class PlanningModel(Protocol):
         (NaN where unknown), or ``None`` if the model has no static map."""
 
 
+def rollout(loc, r0, U, h: float) -> np.ndarray:
+    """r (N+1, d) of the local model ``loc`` from r0 (d,) under the inputs U (N, n_u), each
+    held over a step of h [s] (``loc.step``); overflow runs on to inf / NaN silently (the
+    callers check). The one roll-out of the MPC core, its diagnostics and benchmarks."""
+    r0 = np.asarray(r0, float)
+    rs = np.empty((len(U) + 1, r0.shape[0]))
+    rs[0] = r = r0
+    with np.errstate(all="ignore"):
+        for k, u in enumerate(U):
+            r = loc.step(r, u, h)
+            rs[k + 1] = r
+    return rs
+
+
 def tips_along(loc, r0, U, h: float) -> tuple[np.ndarray, np.ndarray]:
     """(r (N+1, d), tips z (N+1, n_w)) of the local model ``loc`` from r0 under the inputs
     U (N, n_u), each held over a step of h [s] (the tip by its linearisation, z = H r + g)."""
-    rs = [np.asarray(r0, float)]
-    for u in U:
-        rs.append(loc.step(rs[-1], u, h))
-    rs = np.array(rs)
+    rs = rollout(loc, r0, U, h)
     lin = loc.linearise(rs, np.concatenate([U[:1], U]))
     return rs, np.einsum("nij,nj->ni", lin.H, rs) + lin.g
 

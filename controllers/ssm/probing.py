@@ -128,7 +128,8 @@ def workspace_inputs(robot, n: int, n_candidates: int | None, rng: np.random.Gen
     the rim and the interior are covered evenly); then each chosen tip's smallest input
     (``robot.static_input``, started at its candidate), so the static map u_s(z) the
     models interpolate over the tip is one smooth branch of the redundant inputs.
-    ``n_candidates`` defaults to 50 n.
+    ``n_candidates`` defaults to 50 n. Needs cheap statics (the arms': milliseconds per
+    input; the trunk's Newton solve takes seconds, so its preset keeps cable levels).
     """
     if n <= 0:
         return np.zeros((0, robot.n_u))
@@ -335,8 +336,8 @@ def _kv(s: str):
 
 
 STATIC_SCHEMES = ("random", "workspace", "levels", "pendulum_grid")
-_OPTIONS = ("static", "n_static", "n_decays", "n_test", "t_decay", "t_push", "push", "t_ctrl", "delta",
-            "knot_dt", "t_large", "grid", "delta_large")
+_OPTIONS = ("static", "n_static", "n_decays", "n_test", "t_decay", "t_push", "push", "t_ctrl",
+            "delta", "knot_dt", "t_large", "grid", "delta_large")
 
 
 def _epilog() -> str:
@@ -411,8 +412,8 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     out = Path(args.out or f"data/{args.robot}_s{args.seed}.npz")
     over = {k.replace("-", "_"): getattr(args, k.replace("-", "_")) for k in
-            ["static", "n-static", "n-decays", "n-test", "t-decay", "t-push", "push", "t-ctrl", "delta",
-             "knot-dt", "t-large", "grid"]}
+            ["static", "n-static", "n-decays", "n-test", "t-decay", "t-push", "push", "t-ctrl",
+             "delta", "knot-dt", "t-large", "grid"]}
     if args.delta_large is not None:
         over["delta_large"] = args.delta_large if args.delta_large == "auto" else float(args.delta_large)
     kw = dict(_kv(s) for s in args.robot_kw)
