@@ -30,7 +30,8 @@ def test_help_texts_show_defaults_and_robots(capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "250")              # no line breaks inside the phrases
     for main, words in ((learning.main, ["(default: adiabatic,first,zeroth)", "(default: qpr,midw)"]),
                         (probing.main, ["double_pendulum, trunk, short_arm, long_arm",
-                                        "trunk: n-static=25", "default 2)"])):
+                                        "trunk: static=levels, n-static=25",
+                                        "long_arm: static=workspace", "default 2)"])):
         with pytest.raises(SystemExit):
             main(["--help"])
         text = capsys.readouterr().out
