@@ -90,12 +90,13 @@ def test_the_documented_example_runs_only_its_own_episodes_beside_the_reference(
     assert _git_status() == before
 
 
-GAIN_FILE = '''
+# a pendulum P controller's module: class {cls}, entry name {name}, gain {gain}
+P_MODULE = '''
 import numpy as np
 from controllers import Controller
 
-class P(Controller):
-    name = "my-p"
+class {cls}(Controller):
+    name = "{name}"
     robots = ("double_pendulum",)
     def act(self, obs, info):
         tip, target, _ = self.spec.split(obs)
@@ -111,12 +112,12 @@ def test_a_changed_gain_reruns_and_an_unchanged_entry_is_served(tmp_path, counte
     def ise():
         return float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"])
 
-    src.write_text(GAIN_FILE.format(gain=5.0))
+    src.write_text(P_MODULE.format(cls="P", name="my-p", gain=5.0))
     assert cli.main(argv) == 0 and len(counted) == 1
     first = ise()
     counted.clear()
     assert cli.main(argv) == 0 and counted == [] and ise() == first    # served from the cache
-    src.write_text(GAIN_FILE.format(gain=9.0))   # same size, same second: still seen
+    src.write_text(P_MODULE.format(cls="P", name="my-p", gain=9.0))   # same size, same second: still seen
     assert cli.main(argv) == 0 and len(counted) == 1                     # the key saw the gain
     second = ise()
     assert second != first
@@ -258,24 +259,11 @@ def test_a_learned_model_file_gets_an_mpc_row(tmp_path, counted):
         external.model_entry(str(bad))
 
 
-ENTRY_POINT_MODULE = '''
-import numpy as np
-from controllers import Controller
-
-class FakePD(Controller):
-    name = "fake-pd"
-    robots = ("double_pendulum",)
-    def act(self, obs, info):
-        tip, target, _ = self.spec.split(obs)
-        return np.clip(20 * (target - tip), self.spec.u_low, self.spec.u_high)
-'''
-
-
 def test_an_installed_packages_entry_is_listed_and_runs_by_name(tmp_path, counted, monkeypatch,
                                                                 capsys):
     site = tmp_path / "site"
     (site / "fakepkg").mkdir(parents=True)
-    (site / "fakepkg" / "__init__.py").write_text(ENTRY_POINT_MODULE)
+    (site / "fakepkg" / "__init__.py").write_text(P_MODULE.format(cls="FakePD", name="fake-pd", gain=20))
     info = site / "fakepkg-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: fakepkg\nVersion: 0.1\n")
