@@ -1,5 +1,7 @@
 """How much the MPC's closed loop depends on rounding, per OSQP tolerance, on training tasks,
-and (``--tracks``) every MPC entry's ISE on the evaluation tracks under a 1e-12 perturbation.
+and (``--tracks``) every MPC entry's ISE on the evaluation tracks under a 1e-12 perturbation
+(of the observations, and of the start state r0 where a privileged model reads it from the
+simulator: TPWL).
 
     python benchmarks/mpc_rounding.py                      # every robot, ~5 min on 2 cores
     python benchmarks/mpc_rounding.py --robots short_arm
@@ -50,12 +52,33 @@ TRACK_ENTRIES = ("assm-mpc", "assm-mpc-first", "assm-mpc-zeroth", "assm-mpc-4d",
                  "assm-mpc-paper", "koopman-mpc", "tpwl")
 
 
+class _StartScaled:
+    """A planning model whose start state r0 is scaled by (1 - eps): a privileged model
+    reads r0 from the simulator's state, which no observation scaling reaches (TPWL)."""
+
+    def __init__(self, model, eps: float) -> None:
+        self._model, self._eps = model, eps
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def localise(self, history, spec):
+        loc, r0 = self._model.localise(history, spec)
+        return loc, np.asarray(r0, float) * (1 - self._eps)
+
+
 class Rounded(Controller):
-    """A controller that sees every observation scaled by (1 - eps)."""
+    """A controller that sees every observation scaled by (1 - eps); an MPC on a
+    privileged model also starts its plans from r0 scaled by (1 - eps)."""
 
     def __init__(self, inner: Controller, eps: float) -> None:
         self.inner, self.eps, self.name = inner, eps, inner.name
         self.privileged = inner.privileged
+        model = getattr(inner, "model", None)
+        if eps and model is not None and getattr(model, "privileged", False):
+            if hasattr(model, "localise_and_static"):
+                raise NotImplementedError("a privileged model with localise_and_static")
+            inner.model = _StartScaled(model, eps)
 
     def reset(self, spec) -> None:
         super().reset(spec)

@@ -209,6 +209,23 @@ def test_osqp_that_keeps_stalling_hands_the_episode_to_clarabel(pendulum, monkey
     assert r.metrics["solver_failures"] == 0
 
 
+def test_the_direct_backend_can_solve_by_the_interior_point_alone(pendulum):
+    """solver="Clarabel" (TPWL's rows) solves the same subproblems as OSQP: the same inputs
+    to the solvers' tolerances, none counted as a fallback; other solvers, and options
+    Clarabel would ignore, are refused before any episode."""
+    s = closed_loop("double_pendulum").settings
+    osqp = MPC(SSMPlanningModel(pendulum), s, solver_opts={"eps_abs": 1e-8, "eps_rel": 1e-8})
+    clar = MPC(SSMPlanningModel(pendulum), s, solver="Clarabel")
+    u_o, u_c = _inputs(osqp, PENDULUM, 40), _inputs(clar, PENDULUM, 40)
+    span = clar.spec.u_high - clar.spec.u_low
+    assert np.max(np.abs(u_c - u_o) / span) < 1e-5
+    assert clar._qp.interior_only and clar._qp.fallbacks == 0 and clar._qp.solver is None
+    with pytest.raises(ValueError, match="OSQP.*Clarabel"):
+        MPC(SSMPlanningModel(pendulum), s, solver="GUROBI")
+    with pytest.raises(ValueError, match="ignored"):
+        MPC(SSMPlanningModel(pendulum), s, solver="Clarabel", solver_opts={"max_iter": 5})
+
+
 def test_the_figure8_is_scored_and_planned_in_x_y():
     task = Figure8()
     assert task.scored_axes == (0, 1)

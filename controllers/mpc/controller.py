@@ -112,8 +112,11 @@ class ObstacleSettings:
 
 @dataclass(frozen=True)
 class QPSettings:
-    """The QP backend: "direct" (OSQP on a fixed sparsity pattern, data updated in place)
-    or "cvxpy" (one Parameter problem per episode; any installed cvxpy solver)."""
+    """The QP backend: "direct" (the subproblem assembled once on a fixed sparsity pattern,
+    data updated in place; ``solver`` "OSQP", warm-started ADMM with polishing and Clarabel
+    for a solve it does not finish, or "Clarabel", the interior point alone, for models
+    whose subproblems OSQP stalls on: TPWL's) or "cvxpy" (one Parameter problem per
+    episode; any installed cvxpy solver)."""
 
     backend: str = "direct"
     solver: str = "OSQP"
@@ -148,6 +151,7 @@ class EstimateSettings:
 
 
 OBSERVERS = ("chart", "ekf", "mhe")
+DIRECT_SOLVERS = ("OSQP", "Clarabel")
 
 _GROUPS = {"cost": CostSettings, "scp": SCPSettings, "obstacles": ObstacleSettings,
            "qp": QPSettings, "estimate": EstimateSettings}
@@ -199,9 +203,12 @@ def _check(s: MPCSettings) -> None:
         raise ValueError(f"obstacle_mode must be 'hard' or 'soft', got {o.obstacle_mode!r}")
     if q.backend not in ("direct", "cvxpy"):
         raise ValueError(f"backend must be 'direct' or 'cvxpy', got {q.backend!r}")
-    if q.backend == "direct" and q.solver != "OSQP":
-        raise ValueError(f"the direct backend solves with OSQP only (got solver {q.solver!r}); "
-                         "use backend='cvxpy' for other solvers")
+    if q.backend == "direct" and q.solver not in DIRECT_SOLVERS:
+        raise ValueError(f"the direct backend solves with one of {DIRECT_SOLVERS} (got solver "
+                         f"{q.solver!r}); use backend='cvxpy' for other solvers")
+    if q.backend == "direct" and q.solver == "Clarabel" and q.solver_opts:
+        raise ValueError("the direct backend runs Clarabel with its defaults; solver_opts "
+                         f"{dict(q.solver_opts)} would be ignored")
     if q.backend == "cvxpy":
         import cvxpy as cp
         if q.solver not in cp.installed_solvers():
@@ -281,7 +288,8 @@ class MPC(Controller):
         if s.qp.backend == "cvxpy":
             self._qp = CvxpyQP(N, d, n_u, w, LrS, Ldu, s.qp.solver, self._solver_opts, len(obs))
         else:
-            self._qp = DirectQP(N, d, n_u, w, LrS, Ldu, self._solver_opts, len(obs))
+            self._qp = DirectQP(N, d, n_u, w, LrS, Ldu, self._solver_opts, len(obs),
+                                solver=s.qp.solver)
         self._hist: deque = deque(maxlen=int(self.model.n_history))
         self._u_prev = None            # previous optimal inputs (N, n_u), physical units
         self._first = True

@@ -135,9 +135,14 @@ class DirectQP:
     cvxpy one. ``n_o`` linearised obstacle rows per step share the slack sigma.
     """
 
-    def __init__(self, N, d, n_u, w, LrS, Ldu, opts, n_o: int = 0):
+    def __init__(self, N, d, n_u, w, LrS, Ldu, opts, n_o: int = 0, solver: str = "OSQP"):
         import osqp
         opts = dict(opts)           # "tight" is this class's, not OSQP's
+        # "Clarabel": every solve by the interior point (opts unused). TPWL's 28-D
+        # subproblems stall OSQP at 10000 ADMM iterations (123 ms) between solves it
+        # finishes to 1e-3 only, and the closed loop turned those coarse solutions into
+        # ISE changes of 2.5x under a 1e-9 change of the start state (docs/mpc.md, Rounding)
+        self.interior_only = solver == "Clarabel"
         from scipy import sparse
         self.N, self.d, self.n_u, self.n_o = N, d, n_u, n_o
         nr, nv = N * d, N * n_u
@@ -367,7 +372,10 @@ class DirectQP:
         # the nonzeros in CSC order (P's pattern is upper)
         Px = self._fill(self.P_gather, HH.reshape(-1))
         Ax = self._fill(self.A_gather, np.concatenate(A_data))
-        if self.stalls >= STALL_SWITCH:
+        if self.interior_only:
+            sol = interior_point(self._csc(Px, self.P_idx, (self.n, self.n)), qv,
+                                 self._csc(Ax, self.A_idx, (self.m, self.n)), l, u)
+        elif self.stalls >= STALL_SWITCH:
             # OSQP stalled on this episode's last STALL_SWITCH solves in a row (TPWL's
             # 28-D problems: every one, at 10000 ADMM iterations each): Clarabel alone
             sol = self._interior(Px, qv, Ax, l, u)

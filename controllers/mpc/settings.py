@@ -31,6 +31,11 @@ from .controller import MPCSettings
 FAMILIES = ("free", "planar", "obstacles")
 PRESETS = ("tuned", "paper")
 MODELS = ("adiabatic", "first", "zeroth", "koopman", "tpwl")
+#: TPWL's QP solver in every row: the interior point. OSQP stalls on its 28-D subproblems
+#: and finishes the others to 1e-3 only, which its closed loop turned into 2.5x the ISE
+#: under a 1e-9 change of the start state (docs/mpc.md, "Rounding"); a property of the
+#: model's subproblems, not a tuned setting
+TPWL_SOLVER = "Clarabel"
 
 
 @dataclass(frozen=True)
@@ -56,14 +61,14 @@ def _paper(recipe: str, interpolation: str, s: MPCSettings, koopman_Ru=None,
     input, as it has no static map); Koopman with G Gamma as the input-cost centre and
     the paper's own Ru where it has one."""
     koop = s.replace(input_cost="target", Ru=s.cost.Ru if koopman_Ru is None else koopman_Ru)
-    extra = {"tpwl": s.replace(input_cost="total")} if tpwl else {}
+    extra = {"tpwl": s.replace(input_cost="total", solver=TPWL_SOLVER)} if tpwl else {}
     return _row(recipe, interpolation, adiabatic=s, first=s, zeroth=s, koopman=koop, **extra)
 
 
 # the trunk's rows come from the sweeps per model on the barrier trunk: free first, then
 # planar and obstacles from each model's free row (benchmarks/mpc_sweep.py's docstring)
 _TRUNK_FREE = _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")
-_TPWL_FREE = _s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total")
+_TPWL_FREE = _s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total", solver=TPWL_SOLVER)
 _TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=1.0)
 
 TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
@@ -86,7 +91,8 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # barrier): horizon {2, 5} x Ru {1e-3 .. 1e-6} x input cost {total, target}, seeds
     # 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be left out without
     # changing the choice): aSSM 0.773 (1.32, 4/5; total at h2, Ru 1e-6: 1.13x), first 1.06
-    # (0.66, 5/5), zeroth 1.36 (0.39, 5/5), Koopman 4.31 (0.42, 5/5), TPWL 140 (0.42, 5/5).
+    # (0.66, 5/5), zeroth 1.36 (0.39, 5/5), Koopman 4.31 (0.42, 5/5), TPWL 140 (0.43, 5/5;
+    # its episodes rerun with its interior-point solver, TPWL_SOLVER: the same choice).
     # Every aSSM model and Koopman choose the same setting: Ru penalises the deviation from
     # the model's own static input at each target (docs/mpc.md, "The static-height bias")
     ("trunk", "free", "tuned"): _row(
@@ -97,7 +103,7 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # seeds 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be left out): aSSM
     # total 0.110 (0.30, 5/5; target 1.10x), first target 0.093 (1.00, 0/5; total 1.03x: a
     # tie), zeroth target 0.461 (0.55; its only cost), Koopman target 0.029 (0.43, 5/5;
-    # total 3.3x), TPWL total 112 (0.39; its only cost)
+    # total 3.3x), TPWL total 96.0 (0.40; its only cost; 112 with OSQP)
     ("trunk", "planar", "tuned"): _row(
         "trunk_5d", "midw", adiabatic=_TRUNK_FREE.replace(input_cost="total"),
         first=_TRUNK_FREE, zeroth=_TRUNK_FREE, koopman=_TRUNK_FREE, tpwl=_TPWL_FREE),
@@ -107,11 +113,12 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # 1 mm margin keeps every aSSM variant's seeds out (0 of 5; 0.5 mm: 1-2 of 5), at a
     # median ISE of 27.9 (aSSM), 26.8 (first), 28.3 (zeroth) mm^2 s against 17.6-19.9 at
     # 0.5 mm; Koopman violates on 4 of 5 seeds at every margin (1 mm, total: 115); TPWL on
-    # none, and its ISE (4953) does not depend on the margin
+    # none, and its ISE does not depend on the margin (5269 at every margin to 2e-6
+    # relative with its interior-point solver, 0.25 mm lowest; with OSQP 4953, 0.1 mm)
     ("trunk", "obstacles", "tuned"): _row(
         "trunk_5d", "midw", adiabatic=_TRUNK_OBSTACLES, first=_TRUNK_OBSTACLES,
         zeroth=_TRUNK_OBSTACLES, koopman=_TRUNK_OBSTACLES.replace(input_cost="total"),
-        tpwl=_TPWL_FREE.replace(horizon=5, obstacle_margin=0.1)),
+        tpwl=_TPWL_FREE.replace(horizon=5, obstacle_margin=0.25)),
     ("trunk", "free", "paper"): _paper("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3),
                                        tpwl=True),
     ("trunk", "obstacles", "paper"): _paper(

@@ -321,6 +321,40 @@ def _half_angle(ang):
     return np.cos(hf), np.sin(hf) / ang
 
 
+@nb.njit(cache=True, inline="always")
+def _add_offdiagonal_block(ab, ld, fa, fb, K00, K01, K02, K10, K11, K12, K20, K21, K22):
+    """Add the 3x3 block K (rows fa + i, columns fb + k; fa != fb) of a symmetric matrix to
+    its lower band storage ``ab`` (flat, column-major, ``ld`` rows): K itself where it lies
+    below the diagonal (fa > fb, column fb + k), else its transpose (column fa + i, rows
+    fb + k). The element and prism passes' one scatter of an off-diagonal node pair."""
+    if fa > fb:
+        base = fb * ld + fa - fb
+        ab[base] += K00
+        ab[base + 1] += K10
+        ab[base + 2] += K20
+        base += ld - 1
+        ab[base] += K01
+        ab[base + 1] += K11
+        ab[base + 2] += K21
+        base += ld - 1
+        ab[base] += K02
+        ab[base + 1] += K12
+        ab[base + 2] += K22
+    else:
+        base = fa * ld + fb - fa
+        ab[base] += K00
+        ab[base + 1] += K01
+        ab[base + 2] += K02
+        base += ld - 1
+        ab[base] += K10
+        ab[base + 1] += K11
+        ab[base + 2] += K12
+        base += ld - 1
+        ab[base] += K20
+        ab[base + 1] += K21
+        ab[base + 2] += K22
+
+
 @nb.njit(cache=True, fastmath=True)
 def _element_pass_step(x, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n_fixed,
                        f, kv, trace, hvec):
@@ -478,32 +512,7 @@ def _element_pass_step(x, tets, g, vol, mu, lam, quats, iters, kscale, ab, ld, n
                 K20 = Vm * hb2 * ha0 + Vl * ha2 * hb0
                 K21 = Vm * hb2 * ha1 + Vl * ha2 * hb1
                 K22 = Vm * hb2 * ha2 + Vl * ha2 * hb2 + gg
-                if fa > fb:            # block (a, b) lies below the diagonal: column fb + k
-                    base = fb * ld + fa - fb
-                    ab[base] += K00
-                    ab[base + 1] += K10
-                    ab[base + 2] += K20
-                    base += ld - 1
-                    ab[base] += K01
-                    ab[base + 1] += K11
-                    ab[base + 2] += K21
-                    base += ld - 1
-                    ab[base] += K02
-                    ab[base + 1] += K12
-                    ab[base + 2] += K22
-                else:                  # its transpose, block (b, a): column fa + i, row fb + k
-                    base = fa * ld + fb - fa
-                    ab[base] += K00
-                    ab[base + 1] += K01
-                    ab[base + 2] += K02
-                    base += ld - 1
-                    ab[base] += K10
-                    ab[base + 1] += K11
-                    ab[base + 2] += K12
-                    base += ld - 1
-                    ab[base] += K20
-                    ab[base + 1] += K21
-                    ab[base + 2] += K22
+                _add_offdiagonal_block(ab, ld, fa, fb, K00, K01, K02, K10, K11, K12, K20, K21, K22)
     return jmin
 
 
@@ -835,32 +844,8 @@ def prism_pass(v, tets, vol, trace, hvec, pnodes, pslot, pvol, lam, kscale, ab, 
                     continue
                 fb = 3 * (nb_ - n_fixed)
                 e0, e1, e2 = b[B, 0], b[B, 1], b[B, 2]
-                if fa > fb:     # entry (fa + i, fb + k) in column fb + k
-                    base = fb * ld + fa - fb
-                    ab[base] += a0 * e0
-                    ab[base + 1] += a1 * e0
-                    ab[base + 2] += a2 * e0
-                    base += ld - 1
-                    ab[base] += a0 * e1
-                    ab[base + 1] += a1 * e1
-                    ab[base + 2] += a2 * e1
-                    base += ld - 1
-                    ab[base] += a0 * e2
-                    ab[base + 1] += a1 * e2
-                    ab[base + 2] += a2 * e2
-                else:           # entry (fb + k, fa + i) in column fa + i
-                    base = fa * ld + fb - fa
-                    ab[base] += a0 * e0
-                    ab[base + 1] += a0 * e1
-                    ab[base + 2] += a0 * e2
-                    base += ld - 1
-                    ab[base] += a1 * e0
-                    ab[base + 1] += a1 * e1
-                    ab[base + 2] += a1 * e2
-                    base += ld - 1
-                    ab[base] += a2 * e0
-                    ab[base + 1] += a2 * e1
-                    ab[base + 2] += a2 * e2
+                _add_offdiagonal_block(ab, ld, fa, fb, a0 * e0, a0 * e1, a0 * e2, a1 * e0,
+                                       a1 * e1, a1 * e2, a2 * e0, a2 * e1, a2 * e2)
     return energy
 
 
