@@ -63,6 +63,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--draws", type=int, default=MISMATCH_DRAWS, metavar="K",
                    help="robots drawn per track and seed in the mismatch condition (--full, "
                         f"--mismatch; default: {MISMATCH_DRAWS})")
+    p.add_argument("--no-mismatch", action="store_true",
+                   help="--full without the mismatch condition (the nominal grid: tracks, "
+                        "noise and generalisation; not with --update-reference, whose "
+                        "reference holds it)")
     p.add_argument("--max-steps", type=int, metavar="N",
                    help="truncate every episode after N control steps (smoke runs; "
                         "the scores then cover the first N steps only; default: none)")
@@ -178,7 +182,7 @@ def _plan(args, entries) -> list[tuple[list[str], list[int]]]:
 def _mismatch_jobs(args, entries) -> list:
     """The mismatch condition's episodes (--full and --mismatch; :mod:`leaderboard.mismatch`),
     with the nominal ones its ratios need (--mismatch: the tracks' first seed)."""
-    if not (args.full or args.mismatch):
+    if not (args.full or args.mismatch) or args.no_mismatch:
         return []
     randoms = set(RANDOM_ENVS.values())
     tracks = [e for e in args.envs if e not in randoms] if args.envs else default_envs(entries)
@@ -252,6 +256,11 @@ def _arguments(argv, extra=None):
         parser.error(f"--n-jobs must be >= 1 (or -1 for all cores), got {args.n_jobs}")
     if args.draws < 1:
         parser.error(f"--draws must be >= 1, got {args.draws}")
+    if args.no_mismatch and not args.full:
+        parser.error("--no-mismatch is for --full (the mismatch condition is part of it)")
+    if args.no_mismatch and args.update_reference:
+        parser.error("--update-reference writes the whole full reference, the mismatch "
+                     "condition included; not with --no-mismatch")
     if args.max_steps is not None and args.max_steps < 1:
         parser.error(f"--max-steps must be >= 1, got {args.max_steps}")
     if not args.rtol >= 0:

@@ -66,6 +66,11 @@ def test_full_holds_the_mismatch_condition_of_every_track(tmp_path):
     assert {(j.entry.name, j.env_id) for j in alone if j.noise == "none"} == pairs
     with pytest.raises(SystemExit):
         cli._arguments(["--mismatch", "--draws", "0"] + _io(tmp_path))
+    _, nominal, _ = cli._arguments(["--full", "--no-mismatch"] + _io(tmp_path))
+    assert set(nominal) == {j for j in full if not mismatch.is_mismatch(j.noise)}
+    for bad in (["--mismatch", "--no-mismatch"], ["--full", "--no-mismatch", "--update-reference"]):
+        with pytest.raises(SystemExit):
+            cli._arguments(bad + _io(tmp_path))
 
 
 def test_a_mismatch_episode_records_its_drawn_robot():
