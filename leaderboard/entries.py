@@ -154,10 +154,7 @@ def _rl_randomized_budget(env_id: str) -> str:
     import json
 
     from baselines.rl import budget
-    card = json.loads(_rl_randomized_file(env_id)[0].with_suffix(".json").read_text())
-    spec = ", ".join(f"{k} +-{100 * v:g}%" if isinstance(v, (int, float)) else f"{k} in {v}"
-                     for k, v in card["randomize"].items())
-    return f"{budget(card)}; robots drawn per episode ({spec})"
+    return budget(json.loads(_rl_randomized_file(env_id)[0].with_suffix(".json").read_text()))
 
 
 def _koopman_file(env_id: str) -> list[Path]:

@@ -117,6 +117,19 @@ def test_shipped_agent_acts_on_every_track(robot):
         assert np.all(actions >= spec.u_low) and np.all(actions <= spec.u_high)
 
 
+@pytest.mark.parametrize("robot", SHIPPED)
+def test_shipped_agent_budget_says_how_its_robots_were_drawn(robot):
+    from baselines.rl import budget
+    card = json.loads((AGENTS_DIR / f"{robot}.json").read_text())
+    text = budget(card)
+    assert text.startswith(f"{card['algorithm']} {card['steps']:,} steps")
+    if card.get("randomize"):
+        assert text.endswith(")") and "robots drawn per episode (" in text
+        assert all(name in text for name in card["randomize"])
+    else:
+        assert "drawn" not in text
+
+
 @pytest.mark.skipif(not SHIPPED, reason="no shipped agent")
 def test_mismatched_agents_raise(tmp_path):
     robot = SHIPPED[0]
@@ -206,6 +219,16 @@ def test_training_under_drawn_robots_is_recorded_and_resumes_only_the_same_way(t
     with pytest.raises(RunRefused, match="randomize"):
         Trainer("pendulum", tmp_path, **other).run(800, resume=True, eval_every=400,
                                                    checkpoint_every=400, progress=False)
+    # without --randomize a resume keeps the run's own drawn robots
+    kept = Trainer("pendulum", tmp_path, **dict(kw, env_kwargs=dict(SHORT)))
+    kept._plan(True, None)
+    assert kept.env_kwargs["randomize"] == spec
+    # a range is a tuple when asked and a list in the checkpoint: the same spec
+    state_file = tmp_path / "checkpoint" / "state.json"
+    state = json.loads(state_file.read_text())
+    state_file.write_text(json.dumps({**state, "randomize": {"m1": [0.95, 1.05]}}))
+    ranged = dict(kw, env_kwargs={**SHORT, "randomize": {"m1": (0.95, 1.05)}})
+    Trainer("pendulum", tmp_path, **ranged)._plan(True, None)
     for bad in ("m1", "mass=0.1", "m1=0.95"):
         with pytest.raises(SystemExit):
             cli_main(["pendulum", "--randomize", bad, "--run-dir", str(tmp_path / "x")])

@@ -147,18 +147,32 @@ def training_budget(env_id: str) -> str:
     return budget(json.loads(agent_path(env_id).with_suffix(".json").read_text()))
 
 
+def drawn_robots(card: dict) -> str:
+    """How an agent's training drew its robots, e.g. "robots drawn per episode (E +-20%,
+    damping +-30%)"; "" for an agent trained on the nominal robot."""
+    spec = card.get("randomize")
+    if not spec:
+        return ""
+    parts = ", ".join(f"{k} +-{100 * v:g}%" if isinstance(v, (int, float)) else f"{k} in {v}"
+                      for k, v in spec.items())
+    return f"robots drawn per episode ({parts})"
+
+
 def budget(card: dict) -> str:
-    """The training budget of an agent, for the leaderboard: steps and wall time."""
+    """The training budget of an agent, for the leaderboard: steps and wall time, and the
+    drawn robots where it was trained on them."""
     h = card["wall_s"] / 3600
     text = (f"{card['algorithm']} {card['steps']:,} steps, {h:.2f} h on {card['n_envs']} "
             f"envs ({card['machine_short']})")
     if card.get("trained_steps", card["steps"]) != card["steps"]:
         text += (f"; best held-out of {card['trained_steps']:,} steps "
                  f"({card['trained_wall_s'] / 3600:.2f} h)")
+    if drawn := drawn_robots(card):
+        text += f"; {drawn}"
     return text
 
 
 __all__ = ["ROBOTS", "save_agent", "load_agent", "make_rl_controller", "agent_path", "budget",
-           "training_budget",
+           "drawn_robots", "training_budget",
            "atomic_write", "versions", "machine", "layout_of"]
 

@@ -114,7 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train (and evaluate on the held-out tracks) under robots drawn per "
                         "episode: relative half-widths of the physical parameters, e.g. "
                         "E=0.2,damping=0.3 (NAME=LOW:HIGH for a range; names and valid ranges: "
-                        "docs/mismatch.md); recorded on the card (default: the nominal robot)")
+                        "docs/mismatch.md); recorded on the card (default: the nominal robot; "
+                        "--resume: the run's own, from its checkpoint)")
     p.add_argument("--algo", choices=("sac", "ppo"), default="sac",
                    help="the algorithm of a new run (default: %(default)s)")
     p.add_argument("--n-envs", type=int, default=None,

@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from .agents import drawn_robots
+
 FIGURES = Path(__file__).resolve().parents[2] / "benchmarks" / "figures"
 
 
@@ -22,7 +24,8 @@ def training_curve(card_path: str | Path, out: str | Path | None = None) -> Path
     a.semilogy(steps, [r["ise"] for r in rows], "o-", label=card["algorithm"])
     a.axhline(rows[0]["zero_input_ise"], color="k", ls="--", label="zero input")
     a.set(xlabel="env steps", ylabel=f"ISE [{card['observation']['units']}$^2$ s]",
-          title=f"{card['env_id']}: held-out ISE ({n} track{'s' if n > 1 else ''})")
+          title=f"{card['env_id']}: held-out ISE ({n} track{'s' if n > 1 else ''})"
+          + (f"\n{drawn}" if (drawn := drawn_robots(card)) else ""))
     b.plot(steps, [r["return"] for r in rows], "o-", label=card["algorithm"])
     b.axhline(rows[0]["zero_input_return"], color="k", ls="--", label="zero input")
     b.set(xlabel="env steps", ylabel="episode return (env reward)", title="held-out return")

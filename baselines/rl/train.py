@@ -60,6 +60,10 @@ REWARD_FLOOR = -100.0
 EVAL_SEEDS = tuple(10 ** 6 + i for i in range(3))   # held out: training draws tracks from seed, seed + 1
 
 
+def _as_json(x):
+    return json.loads(json.dumps(x))
+
+
 class RunRefused(ValueError):
     """A run that would not do what it was asked (no new steps, no gradient update)."""
 
@@ -204,10 +208,16 @@ class Trainer:
                     raise RunRefused(f"the checkpoint's run has seed {state['seed']}, not "
                                      f"{self._seed_asked}: resume it without --seed")
                 self.seed = int(state["seed"])
-            if state.get("randomize") != self.env_kwargs.get("randomize"):
+            # a resumed run keeps its drawn robots (as its seed): the checkpoint's
+            # randomize where none is asked, another one refused (compared as JSON: a
+            # range is a tuple asked and a list in the checkpoint)
+            drawn = state.get("randomize")
+            if "randomize" not in self.env_kwargs and drawn is not None:
+                self.env_kwargs["randomize"] = drawn
+            elif _as_json(drawn) != _as_json(self.env_kwargs.get("randomize")):
                 raise RunRefused(f"the checkpoint's run drew its robots with randomize="
-                                 f"{state.get('randomize')}, not {self.env_kwargs.get('randomize')}: "
-                                 "resume it with the same --randomize")
+                                 f"{drawn}, not {self.env_kwargs.get('randomize')}: resume "
+                                 "it without --randomize (it keeps its own) or with the same")
             n_envs = state.get("n_envs") or _zip_n_envs(self.ckpt / "model.zip")
             if buffered and self._n_envs_asked not in (None, n_envs):
                 raise RunRefused(f"the checkpoint's replay buffer holds {n_envs} envs, "
