@@ -89,8 +89,8 @@ def test_direct_and_cvxpy_backends_agree(models):
     a = run_episode(ASSMMPC(models["adiabatic"], backend="cvxpy", **kw), ENV, seed=0, options=task)
     b = run_episode(ASSMMPC(models["adiabatic"], backend="direct", **kw), ENV, seed=0, options=task)
     np.testing.assert_allclose(a.inputs, b.inputs, atol=1e-6)
-    with pytest.raises(ValueError, match="OSQP only"):
-        ASSMMPC(models["adiabatic"], solver="CLARABEL")
+    with pytest.raises(ValueError, match=r"one of \('OSQP', 'Clarabel'\)"):
+        ASSMMPC(models["adiabatic"], solver="CLARABEL")      # cvxpy's name, not the direct one
     c = run_episode(ASSMMPC(models["adiabatic"], backend="cvxpy", solver="CLARABEL", **kw), ENV,
                     seed=0, options=task)
     np.testing.assert_allclose(c.inputs, b.inputs, atol=1e-4)
