@@ -18,8 +18,9 @@ Per model:
   horizon N = 5): the tip at r0 (k = 0, the chart and lift), the offset-corrected k = 1 and
   k = N errors [mm], beside holding the tip still and the Koopman model;
 - with ``--closed-loop SEED ...``: the aSSM MPC with the long arm's row
-  (``controllers/mpc/settings.py``: its settings and its interpolation) on
-  ``LongArm-Random-v0`` at those training seeds [m^2 s].
+  (``controllers/mpc/settings.py``: its settings and its interpolation; ``--observer``
+  and ``--observer-window`` change its estimate of r0) on ``LongArm-Random-v0`` at those
+  training seeds [m^2 s].
 
 Ends with ``name=value`` lines: ``<model>_test_nmte``, ``<model>_mode1_err``,
 ``<model>_mode2_err`` (relative; 1 where the model holds no such pair),
@@ -48,6 +49,7 @@ from baselines.koopman import load_koopman  # noqa: E402
 from controllers import run_episode  # noqa: E402
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
 from controllers.mpc import closed_loop  # noqa: E402
+from controllers.mpc.controller import OBSERVERS  # noqa: E402
 from controllers.ssm import load_dataset, load_model  # noqa: E402
 from controllers.ssm.learning import learn  # noqa: E402
 from controllers.ssm.validate import controlled_test_run  # noqa: E402
@@ -75,6 +77,10 @@ def main(argv=None) -> int:
     ap.add_argument("--closed-loop", type=int, nargs="*", default=[], metavar="SEED",
                     help="training seeds of LongArm-Random-v0 to run the aSSM MPC on (default none)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    ap.add_argument("--observer", choices=OBSERVERS, default=None,
+                    help="the closed loop's estimate of r0 (default: the row's, the chart)")
+    ap.add_argument("--observer-window", type=int, default=None,
+                    help="steps of the moving-horizon observer's window (default: the row's)")
     args = ap.parse_args(argv)
     if set(args.closed_loop) & set(range(200, 210)):
         ap.error("seeds 200-209 are the test set")
@@ -88,6 +94,8 @@ def main(argv=None) -> int:
     runs = {"slow": controlled_test_run(robot, 8.0, 10.0, 0.5, seed=7),
             "fast": controlled_test_run(robot, 8.0, 10.0, 0.1, seed=7)}
     row = closed_loop("long_arm")
+    settings = row.settings.replace(**{k: v for k, v in (("observer", args.observer), (
+        "observer_window", args.observer_window)) if v is not None})
     N = int(row.settings.cost.horizon)
     heads = []
 
@@ -123,7 +131,7 @@ def main(argv=None) -> int:
                 model.save(path)
                 ise = []
                 for seed in args.closed_loop:
-                    r = run_episode(ASSMMPC(load_model(path), row.settings), ENV, seed=seed)
+                    r = run_episode(ASSMMPC(load_model(path), settings), ENV, seed=seed)
                     ise.append(np.inf if r.diverged else r.metrics["ise"])
                 print(f"  closed loop (seeds {args.closed_loop}): ISE " + " ".join(f"{x:.4g}" for x in ise))
                 heads.append(f"{name}_ise={np.median(ise):.4g}")
