@@ -327,32 +327,19 @@ def _add_offdiagonal_block(ab, ld, fa, fb, K00, K01, K02, K10, K11, K12, K20, K2
     its lower band storage ``ab`` (flat, column-major, ``ld`` rows): K itself where it lies
     below the diagonal (fa > fb, column fb + k), else its transpose (column fa + i, rows
     fb + k). The element and prism passes' one scatter of an off-diagonal node pair."""
-    if fa > fb:
-        base = fb * ld + fa - fb
-        ab[base] += K00
-        ab[base + 1] += K10
-        ab[base + 2] += K20
-        base += ld - 1
-        ab[base] += K01
-        ab[base + 1] += K11
-        ab[base + 2] += K21
-        base += ld - 1
-        ab[base] += K02
-        ab[base + 1] += K12
-        ab[base + 2] += K22
-    else:
-        base = fa * ld + fb - fa
-        ab[base] += K00
-        ab[base + 1] += K01
-        ab[base + 2] += K02
-        base += ld - 1
-        ab[base] += K10
-        ab[base + 1] += K11
-        ab[base + 2] += K12
-        base += ld - 1
-        ab[base] += K20
-        ab[base + 1] += K21
-        ab[base + 2] += K22
+    if fa > fb:          # K itself: entry (i, k) at row fa + i of column fb + k
+        base, si, sk = fb * ld + fa - fb, 1, ld - 1
+    else:                # its transpose: row fb + k of column fa + i
+        base, si, sk = fa * ld + fb - fa, ld - 1, 1
+    ab[base] += K00
+    ab[base + sk] += K01
+    ab[base + 2 * sk] += K02
+    ab[base + si] += K10
+    ab[base + si + sk] += K11
+    ab[base + si + 2 * sk] += K12
+    ab[base + 2 * si] += K20
+    ab[base + 2 * si + sk] += K21
+    ab[base + 2 * si + 2 * sk] += K22
 
 
 @nb.njit(cache=True, fastmath=True)
