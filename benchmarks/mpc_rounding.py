@@ -52,7 +52,7 @@ TRACK_ENTRIES = ("assm-mpc", "assm-mpc-first", "assm-mpc-zeroth", "assm-mpc-4d",
                  "assm-mpc-paper", "koopman-mpc", "tpwl")
 
 
-class _StartScaled:
+class StartScaled:
     """A planning model whose start state r0 is scaled by (1 - eps): a privileged model
     reads r0 from the simulator's state, which no observation scaling reaches (TPWL)."""
 
@@ -78,7 +78,7 @@ class Rounded(Controller):
         if eps and model is not None and getattr(model, "privileged", False):
             if hasattr(model, "localise_and_static"):
                 raise NotImplementedError("a privileged model with localise_and_static")
-            inner.model = _StartScaled(model, eps)
+            inner.model = StartScaled(model, eps)
 
     def reset(self, spec) -> None:
         super().reset(spec)

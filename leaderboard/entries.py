@@ -151,10 +151,8 @@ def _rl_randomized(env_id: str) -> Controller:
 
 
 def _rl_randomized_budget(env_id: str) -> str:
-    import json
-
-    from baselines.rl import budget
-    return budget(json.loads(_rl_randomized_file(env_id)[0].with_suffix(".json").read_text()))
+    from baselines.rl import training_budget
+    return training_budget(env_id, _rl_randomized_file(env_id)[0])
 
 
 def _koopman_file(env_id: str) -> list[Path]:

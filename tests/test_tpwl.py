@@ -226,28 +226,19 @@ def test_tpwl_runs_on_a_drawn_trunk_and_refuses_another_mesh():
     assert tpwl._structure(m.fingerprint.replace("|prism|", "|tet|")) != tpwl._structure(m.fingerprint)
 
 
-class _StartScaled:
-    """TPWL's set with every start state r0 scaled by (1 - eps)."""
-
-    def __init__(self, model, eps):
-        self._model, self._eps = model, eps
-
-    def __getattr__(self, name):
-        return getattr(self._model, name)
-
-    def localise(self, history, spec):
-        loc, r0 = self._model.localise(history, spec)
-        return loc, r0 * (1 - self._eps)
-
-
 def test_tpwl_closed_loop_does_not_hinge_on_rounding():
     """TPWL plans with the interior point (its rows' solver). With OSQP's 1e-3 solutions a
     1e-9 change of r0 moved an input by 1.2 mN at step 229 of this drawn trunk's figure-8
     and the episode's ISE from 1367 to 551 mm^2 s; now they agree to the interior point's
     accuracy (measured 3e-3 mN, not growing over the whole track)."""
+    import sys
+    from pathlib import Path
+
     from controllers import run_episode
     from controllers.mpc import closed_loop
     from leaderboard.mismatch import RANGES
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from mpc_rounding import StartScaled       # the rounding benchmark's r0 scaling
 
     env_id = "assm_gym/Trunk-Figure8-v0"
     assert all(closed_loop("trunk", f, p, "tpwl").settings.qp.solver == "Clarabel"
@@ -256,7 +247,7 @@ def test_tpwl_closed_loop_does_not_hinge_on_rounding():
     for eps in (0.0, 1e-9):
         ctrl = tpwl.tpwl_mpc(env_id)
         if eps:
-            ctrl.model = _StartScaled(ctrl.model, eps)
+            ctrl.model = StartScaled(ctrl.model, eps)
         r = run_episode(ctrl, env_id, seed=0,
                         env_kwargs={"randomize": dict(RANGES["trunk"]), "max_episode_steps": 260},
                         options={"robot_seed": (0, 0)})

@@ -142,9 +142,11 @@ def make_rl_controller(env_id: str, path: str | os.PathLike | None = None,
     return SB3Policy(model, name=name or f"{card['algorithm'].lower()}-rl", card=card)
 
 
-def training_budget(env_id: str) -> str:
-    """The training budget of the shipped agent of ``env_id``'s robot (reads its card only)."""
-    return budget(json.loads(agent_path(env_id).with_suffix(".json").read_text()))
+def training_budget(env_id: str, path: str | Path | None = None) -> str:
+    """The training budget of the shipped agent of ``env_id``'s robot, or of the agent
+    ``path`` (a .zip; reads its card only)."""
+    zip_path = Path(path) if path is not None else agent_path(env_id)
+    return budget(json.loads(zip_path.with_suffix(".json").read_text()))
 
 
 def drawn_robots(card: dict) -> str:

@@ -336,8 +336,10 @@ class DirectQP:
         return res
 
     def _interior(self, Px, qv, Ax, l, u):
-        """The same data by Clarabel (counted in ``fallbacks``)."""
-        self.fallbacks += 1
+        """The same data by Clarabel (counted in ``fallbacks`` unless Clarabel is the
+        solver, ``interior_only``)."""
+        if not self.interior_only:
+            self.fallbacks += 1
         return interior_point(self._csc(Px, self.P_idx, (self.n, self.n)), qv,
                               self._csc(Ax, self.A_idx, (self.m, self.n)), l, u)
 
@@ -372,12 +374,9 @@ class DirectQP:
         # the nonzeros in CSC order (P's pattern is upper)
         Px = self._fill(self.P_gather, HH.reshape(-1))
         Ax = self._fill(self.A_gather, np.concatenate(A_data))
-        if self.interior_only:
-            sol = interior_point(self._csc(Px, self.P_idx, (self.n, self.n)), qv,
-                                 self._csc(Ax, self.A_idx, (self.m, self.n)), l, u)
-        elif self.stalls >= STALL_SWITCH:
-            # OSQP stalled on this episode's last STALL_SWITCH solves in a row (TPWL's
-            # 28-D problems: every one, at 10000 ADMM iterations each): Clarabel alone
+        if self.interior_only or self.stalls >= STALL_SWITCH:
+            # Clarabel alone: the solver asked, or OSQP stalled on this episode's last
+            # STALL_SWITCH solves in a row
             sol = self._interior(Px, qv, Ax, l, u)
         else:
             sol = self._osqp(Px, qv, Ax, l, u, q.get("x0"))
