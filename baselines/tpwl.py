@@ -569,9 +569,9 @@ def main(argv=None) -> int:
                                  "by the 10% one-step error) and write it.",
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("-o", "--out", default="models/trunk_tpwl.npz",
-                    help="model file, relative to the current folder (untracked; the shipped "
-                         "one is baselines/models/trunk_tpwl.npz, which only an explicit -o "
-                         "replaces)")
+                    help="model file, relative to the current folder, untracked: the shipped "
+                         "one, baselines/models/trunk_tpwl.npz, is replaced only by naming it "
+                         "here")
     ap.add_argument("--runs", type=int, default=DEFAULTS["n_runs"], help="training runs")
     ap.add_argument("--t-run", type=float, default=DEFAULTS["t_run"], help="run length [s]")
     ap.add_argument("--u-max", type=float, default=DEFAULTS["u_max"], help="input bound [mN]")

@@ -19,8 +19,13 @@ Per model:
   k = N errors [mm], beside holding the tip still and the Koopman model;
 - with ``--closed-loop SEED ...``: the aSSM MPC with the long arm's row
   (``controllers/mpc/settings.py``: its settings and its interpolation; ``--observer``
-  and ``--observer-window`` change its estimate of r0) on ``LongArm-Random-v0`` at those
-  training seeds [m^2 s].
+  and ``--observer-window`` change its estimate of r0, ``--Ru`` and ``--input-cost`` its
+  cost) on ``LongArm-Random-v0`` at those training seeds [m^2 s].
+
+Experiments beside the package's learning: ``--spectral-chart orthogonal`` projects the
+delay vectors orthogonally onto the kept modes' right eigenvectors instead of along the
+other modes (controllers/ssm/tangent.py says why the package does the latter),
+``--forcing interpolated`` interpolates the static inputs instead of the Taylor forcing.
 
 Ends with ``name=value`` lines: ``<model>_test_nmte``, ``<model>_mode1_err``,
 ``<model>_mode2_err`` (relative; 1 where the model holds no such pair),
@@ -62,6 +67,9 @@ MODELS = {
     "4d_spectral": dict(tangent="spectral", n_copies=6),
     "6d_spectral": dict(dim=6, tangent="spectral", n_copies=6),
     "8d_spectral": dict(dim=8, tangent="spectral", n_copies=6),
+    # three bending pairs in both planes and the slowest real mode the spectral fit finds
+    # among them (d = 12 would split the third pair): 9 copies, 27 >= 2 d + 1 entries
+    "13d_spectral": dict(dim=13, tangent="spectral", n_copies=9),
 }
 
 
@@ -77,6 +85,15 @@ def main(argv=None) -> int:
     ap.add_argument("--closed-loop", type=int, nargs="*", default=[], metavar="SEED",
                     help="training seeds of LongArm-Random-v0 to run the aSSM MPC on (default none)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    ap.add_argument("--spectral-chart", choices=("modal", "orthogonal"), default="modal",
+                    help="an experiment on the spectral models' chart: 'modal' (the package's, "
+                         "the kept modes' left eigenvectors) or 'orthogonal' (the orthogonal "
+                         "projection onto their right eigenvectors' span; default modal)")
+    ap.add_argument("--forcing", choices=("taylor", "interpolated"), default=None,
+                    help="the aSSM's static-input forcing (default: the preset's, taylor)")
+    ap.add_argument("--Ru", type=float, default=None, help="the closed loop's Ru (default: the row's)")
+    ap.add_argument("--input-cost", choices=("total", "target"), default=None,
+                    help="the closed loop's input cost (default: the row's)")
     ap.add_argument("--observer", choices=OBSERVERS, default=None,
                     help="the closed loop's estimate of r0 (default: the row's, the chart)")
     ap.add_argument("--observer-window", type=int, default=None,
@@ -94,8 +111,18 @@ def main(argv=None) -> int:
     runs = {"slow": controlled_test_run(robot, 8.0, 10.0, 0.5, seed=7),
             "fast": controlled_test_run(robot, 8.0, 10.0, 0.1, seed=7)}
     row = closed_loop("long_arm")
-    settings = row.settings.replace(**{k: v for k, v in (("observer", args.observer), (
-        "observer_window", args.observer_window)) if v is not None})
+    settings = row.settings.replace(**{k: v for k, v in (
+        ("observer", args.observer), ("observer_window", args.observer_window), ("Ru", args.Ru),
+        ("input_cost", args.input_cost)) if v is not None})
+    if args.spectral_chart == "orthogonal":
+        import controllers.ssm.tangent as tangent
+        modal = tangent.dmd
+
+        def dmd_orthogonal(Ys, dt, rank=None):     # the right eigenvectors where the left ones were
+            lam, Phi, _, amp = modal(Ys, dt, rank)
+            return lam, Phi, Phi, amp
+        tangent.dmd = dmd_orthogonal
+    extra = {"forcing": args.forcing} if args.forcing else {}
     N = int(row.settings.cost.horizon)
     heads = []
 
@@ -111,7 +138,7 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.models:
-            fitted = learn(data, ["adiabatic"], [row.interpolation], **MODELS[name])
+            fitted = learn(data, ["adiabatic"], [row.interpolation], **MODELS[name], **extra)
             fits, model = fitted["_fits"], fitted[f"adiabatic_{row.interpolation}"]
             nm = fits.test_nmte
             lam = fits.ssms[fits.origin].linear_spectrum()

@@ -24,11 +24,16 @@ class Board:
     Attributes:
         out: the output folder (leaderboard.md, episodes.csv, leaderboard.csv, figures/,
             manifest.json, reproduction.txt).
-        episodes: one dict per episode (episodes.csv, values as strings), each with its
-            ``source`` (``"this run"`` or ``"reference"``) where reference rows were merged.
-        cells: one dict per (env, noise, controller) (leaderboard.csv, strings).
+        episodes: one dict per episode (episodes.csv), each with its ``source``
+            (``"this run"`` or ``"reference"``) where reference rows were merged.
+        cells: one dict per (env, noise, controller) (leaderboard.csv).
         markdown: leaderboard.md.
         verdict: the reproduction check's text.
+        failed: the episodes of this run whose status is ``failed`` (their ``error`` says
+            why); empty when every one ran.
+
+    Values are typed as a table reader would: numbers as int or float (an empty cell is
+    ``None``), ``True``/``False`` as bool, the rest (names, ids, labels) as strings.
     """
 
     out: Path
@@ -36,6 +41,7 @@ class Board:
     cells: list[dict]
     markdown: str
     verdict: str
+    failed: list[dict]
 
     def table(self, env_id: str, noise: str = "none") -> list[dict]:
         """The cells of one track and noise level, ranked as in leaderboard.md."""
@@ -50,15 +56,31 @@ class Board:
         return names.index(name) + 1
 
 
+def _typed(value: str):
+    """A CSV cell as a value: bool, int, float, None (empty) or the string itself."""
+    if value in ("True", "False"):
+        return value == "True"
+    if value == "":
+        return None
+    for kind in (int, float):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    return value
+
+
 def _rows(data: bytes) -> list[dict]:
-    return list(csv.DictReader(io.StringIO(data.decode())))
+    return [{k: _typed(v) for k, v in row.items()}
+            for row in csv.DictReader(io.StringIO(data.decode()))]
 
 
 def evaluate(*entries, quick: bool = False, full: bool = False, generalisation: bool = False,
              envs=None, controllers=None, seeds=None, noise=None, max_steps: int | None = None,
              agents=(), models=(), agent_algo: str | None = None, rerun_reference: bool = False,
              step_time_limit: float | None = None, out=None, cache=None, n_jobs: int = 1,
-             rtol: float | None = None, retry_failed: bool = False) -> Board:
+             rtol: float | None = None, retry_failed: bool = False,
+             rerun_own: bool = False) -> Board:
     """Run the leaderboard on ``entries`` and return its :class:`Board`.
 
     Each of ``entries`` is an import path spec as for ``--entry``
@@ -78,7 +100,8 @@ def evaluate(*entries, quick: bool = False, full: bool = False, generalisation: 
         else:
             objects.append(external.entry_from(e))
     for flag, on in (("--quick", quick), ("--full", full), ("--generalisation", generalisation),
-                     ("--rerun-reference", rerun_reference), ("--retry-failed", retry_failed)):
+                     ("--rerun-reference", rerun_reference), ("--retry-failed", retry_failed),
+                     ("--rerun-own", rerun_own)):
         if on:
             argv.append(flag)
     for flag, values in (("--envs", envs), ("--controllers", controllers), ("--seeds", seeds),
@@ -96,10 +119,13 @@ def evaluate(*entries, quick: bool = False, full: bool = False, generalisation: 
         argv += ["--model", str(m)]
     argv += ["--n-jobs", str(n_jobs)]
     code = cli.main(argv, extra=objects)
-    if code != 0:
+    if code not in (0, 1):                 # 1: some episodes failed, the board is written
         raise RuntimeError(f"assm-leaderboard {' '.join(argv)} ended with status {code}")
     args = cli._LAST[0]
     files = args.files
     verdict = (Path(args.out) / "reproduction.txt").read_text()
-    return Board(Path(args.out), _rows(files["episodes.csv"]), _rows(files["leaderboard.csv"]),
-                 files["leaderboard.md"].decode(), verdict)
+    episodes = _rows(files["episodes.csv"])
+    failed = [r for r in episodes if r["status"] == "failed"
+              and r.get("source", "this run") == "this run"]
+    return Board(Path(args.out), episodes, _rows(files["leaderboard.csv"]),
+                 files["leaderboard.md"].decode(), verdict, failed)

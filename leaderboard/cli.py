@@ -110,6 +110,11 @@ def _parser() -> argparse.ArgumentParser:
     ext.add_argument("--rerun-reference", action="store_true",
                      help="run the built-in entries too instead of merging the reference's rows "
                           "(default: off)")
+    ext.add_argument("--rerun-own", action="store_true",
+                     help="run your own entries (--entry, --agent, --model, installed ones) again "
+                          "even where the cache holds their episodes: the cache key sees their "
+                          "source files and model files, not data files they read themselves "
+                          "(default: off)")
     ext.add_argument("--step-time-limit", type=float, metavar="SECONDS",
                      help="fail an episode whose act() takes longer than this (default: none)")
     ext.add_argument("--list", action="store_true",
@@ -317,32 +322,41 @@ def _arguments(argv, extra=None):
             notes.append(f"note: seed{'s' if len(lost) > 1 else ''} {', '.join(map(str, lost))} "
                          f"dropped on {', '.join(where)} without noise: a fixed track without "
                          f"noise repeats the same episode, seed {seeds[0]} stands for all")
+    for e in args.external:
+        if e.name in external.BROKEN:
+            notes.append(f"note: {e.name} cannot be built here ({external.BROKEN[e.name]}); its "
+                         "episodes are marked failed with that message")
     for note in notes:
         print(note, file=sys.stderr)
     return args, jobs, notes
 
 
 def run_grid(jobs, cache: EpisodeCache, backend="local", n_jobs=1, scheduler=None,
-             retry_failed=False) -> list[dict]:
-    """Every job's record, from the cache or run (and stored as soon as it finishes)."""
+             retry_failed=False, rerun=()) -> list[dict]:
+    """Every job's record, from the cache or run (and stored as soon as it finishes);
+    ``rerun``: entry names whose stored episodes are run again."""
     keyed = [replace(j, key=episode_key(j.entry, j.env_id, j.seed, j.noise_bound, j.options))
              for j in jobs]
     records: dict[str, dict] = {}
     for job in keyed:
-        record = cache.get(job)
+        record = None if job.entry.name in rerun else cache.get(job)
         if record is not None and not (retry_failed and record["row"]["status"] != "ok"):
             records[job.key] = record
     todo = [j for j in keyed if j.key not in records]
     print(f"{len(keyed)} episodes: {len(keyed) - len(todo)} stored in {cache.folder}, "
           f"{len(todo)} to run", file=sys.stderr)
+    stale = sum(r["row"]["status"] != "ok" for r in records.values())
+    if stale:
+        print(f"note: {stale} of the stored episodes failed or diverged when they ran; they are "
+              "served as stored (--retry-failed runs them again)", file=sys.stderr)
     finished = backends.run(todo, backend, n_jobs, scheduler)  # compiles the kernels first
     bar = tqdm(total=len(keyed), initial=len(keyed) - len(todo), desc="episodes", unit="ep")
     try:
         for job, record in finished:
             cache.put(job, record)
             records[job.key] = record
-            bar.set_postfix_str(f"{job.entry.name} {job.env_id.split('/')[-1]}: "
-                                f"{record['row']['status']}", refresh=False)
+            bar.set_postfix_str(f"{job.entry.name} {job.env_id.split('/')[-1]} seed {job.seed} "
+                                f"noise {job.noise}: {record['row']['status']}", refresh=False)
             bar.update()
     finally:
         bar.close()
@@ -371,7 +385,8 @@ def _header(args, jobs, notes, argv, merged_from=None) -> str:
              f"{sorted({j.noise for j in jobs})}"
              + (f", truncated at {jobs[0].max_steps} steps" if jobs[0].max_steps else "")
              + f"; code version `{code_version()}`. Command: `assm-leaderboard "
-             + " ".join(str(a) for a in (argv if argv is not None else sys.argv[1:])) + "`."]
+             + " ".join(str(a) for a in (argv if argv is not None else sys.argv[1:])) + "`"
+             + _objects_note(args) + "."]
     if merged_from is not None:
         lines.append(manifest.merged_note(merged_from, [e.name for e in args.external]))
     for note in notes:
@@ -380,13 +395,20 @@ def _header(args, jobs, notes, argv, merged_from=None) -> str:
     return "\n\n".join(lines)
 
 
+def _objects_note(args) -> str:
+    names = [e.name for e in args.external if e.kind == "python"]
+    return (f", with {', '.join(names)} passed as Python objects to leaderboard.evaluate (not "
+            "in the command)") if names else ""
+
+
 def main(argv=None, extra=None) -> int:
     """``assm-leaderboard``; ``extra``: entries of Python objects (the Python API,
     :func:`leaderboard.api.evaluate`) added to those of ``--entry``/``--agent``/``--model``."""
     args, jobs, notes = _arguments(argv, extra)
     cache = EpisodeCache(args.cache)
     try:
-        records = run_grid(jobs, cache, args.backend, args.n_jobs, args.scheduler, args.retry_failed)
+        records = run_grid(jobs, cache, args.backend, args.n_jobs, args.scheduler, args.retry_failed,
+                           rerun={e.name for e in args.external} if args.rerun_own else ())
     except KeyboardInterrupt:
         print(f"\ninterrupted: finished episodes are stored in {cache.folder}; rerun the same "
               "command to resume", file=sys.stderr)
@@ -411,11 +433,7 @@ def main(argv=None, extra=None) -> int:
     files["manifest.json"] = manifest.build(args, jobs, argv, folder)
     written = write_folder(args.out, {**files, "reproduction.txt": (verdict.text + "\n").encode()})
     print(files[MARKER].decode())
-    for r in records:
-        row = r["row"]
-        if row["status"] != "ok":
-            print(f"failed: {row['controller']} on {row['env_id']} seed {row['seed']} noise "
-                  f"{row['noise']}: {row['status']} ({row['error']})", file=sys.stderr)
+    failed = _report_failures(records)
     print(f"wrote {len(written)} files in {args.out}", file=sys.stderr)
     if args.update_reference:
         write_folder(folder, files)
@@ -424,7 +442,31 @@ def main(argv=None, extra=None) -> int:
     print(verdict.text)
     args.records, args.files = records, files      # for the Python API
     _LAST[:] = [args]
+    if failed:
+        print(f"{failed} episode(s) of this run failed (listed above; every other cell is "
+              "written): exit status 1", file=sys.stderr)
+        return 1
     return 0
+
+
+def _report_failures(records) -> int:
+    """One line per entry and message of the episodes that did not end ``ok`` (failed or
+    diverged), with the tracks; returns how many of this run's episodes *failed* (the exit
+    status's count: a diverged episode is a result, a failed one is not)."""
+    groups: dict[tuple, list[str]] = {}
+    failed = 0
+    for r in records:
+        row = r["row"]
+        if row["status"] == "ok":
+            continue
+        if row["status"] == "failed" and row.get(manifest.SOURCE, manifest.THIS_RUN) == manifest.THIS_RUN:
+            failed += 1
+        where = f"{row['env_id'].split('/')[-1]} seed {row['seed']} noise {row['noise']}"
+        groups.setdefault((row["controller"], row["status"], row["error"]), []).append(where)
+    for (name, status, error), cells in groups.items():
+        shown = "; ".join(cells[:3]) + (f"; and {len(cells) - 3} more" if len(cells) > 3 else "")
+        print(f"{status}: {name} on {len(cells)} episode(s) ({shown}): {error}", file=sys.stderr)
+    return failed
 
 
 _LAST: list = []   # the last main()'s parsed arguments, records and files (leaderboard.api)

@@ -25,8 +25,10 @@ factory) in a notebook.
 The factories are small picklable objects that import (or load) what they run in the
 worker process, so that an entry that does not import fails its own episodes (status
 ``failed``) and nothing else. ``Entry.source`` hashes what decides the results (the
-module's source files or package version, the settings, the model files) into the
-episode cache key: change a gain and the episodes run again.
+module's source files, for a file entry also the modules and packages beside it, or the
+installed package's version; the settings; the model files) into the episode cache key:
+change a gain and the episodes run again. Data files a controller reads itself are not
+in the key: ``--rerun-own`` runs your entries again.
 """
 from __future__ import annotations
 
@@ -81,6 +83,18 @@ def _package_files(origin: Path, module: str) -> list[Path]:
         return [origin]
     files = sorted(pkg.rglob("*.py"))
     return files[:2000]
+
+
+def importable_files(folder: Path, limit: int = 2000) -> list[Path]:
+    """The sources importable from ``folder`` once it is on ``sys.path``: its ``*.py`` files
+    and the ``*.py`` of its packages (subfolders with ``__init__.py``), sorted; what a
+    file entry's imports can reach beside it (its helper modules)."""
+    files = sorted(folder.glob("*.py"))
+    for sub in sorted(d for d in folder.iterdir() if (d / "__init__.py").is_file()):
+        files += sorted(sub.rglob("*.py"))
+        if len(files) > limit:
+            break
+    return files[:limit]
 
 
 def _dist_version(module: str) -> str:
@@ -170,6 +184,7 @@ def _resolve(module: str, file: str, attr: str, path=()):
         p = Path(file)
         if not p.is_file():
             raise FileNotFoundError(f"no file {p}")
+        _forget_modules_under(p.parent)     # its helpers, imported afresh as the file is
         stem = re.sub(r"\W", "_", p.stem)
         name = f"assm_entry_{stem}_{_sha(str(p).encode())[:8]}"
         spec = importlib.util.spec_from_file_location(name, p)
@@ -199,6 +214,19 @@ def _resolve(module: str, file: str, attr: str, path=()):
 
 
 _ORIGINS: dict[str, str] = {}
+
+
+def _forget_modules_under(folder: Path) -> None:
+    """Drop from ``sys.modules`` the plain top-level modules loaded from files directly in
+    ``folder`` (a file entry's helper modules), so that a process that resolves the entry
+    again sees their edits. Packages are kept (this package's own among them: an entry
+    file at the repository root must not re-import ``controllers``)."""
+    folder = folder.resolve()
+    for name, mod in list(sys.modules.items()):
+        origin = getattr(mod, "__file__", None)
+        if (origin and "." not in name and not name.startswith("assm_entry_")
+                and not hasattr(mod, "__path__") and Path(origin).resolve().parent == folder):
+            del sys.modules[name]
 
 
 def _file_hash(path) -> str:
@@ -357,6 +385,12 @@ def _probe(factory, obj) -> tuple[tuple[str, ...] | None, bool, str]:
 def _entry(name, factory, where, robots, privileged, source, origin, kind, files=(),
            budget=None) -> Entry:
     envs = envs_where(where, robots)
+    if where and robots:
+        from controllers.mpc import env_family
+        bad = list(dict.fromkeys(env_family(e)[0] for e in envs if env_family(e)[0] not in robots))
+        if bad:
+            raise EntryError(f"{name}: @{where} names the {', '.join(bad)}, but it runs on the "
+                             f"{', '.join(robots)} only (its robots)")
     if not envs:
         raise EntryError(f"{name}: no track of {where or robots}")
     return Entry(name, factory, envs, privileged=privileged, budget=budget, family=FAMILY,
@@ -390,7 +424,7 @@ def import_entry(spec: str, cwd: Path | None = None, kind: str = "entry") -> Ent
     files: list[Path] = []
     version = ""
     if is_file:
-        files = [Path(file)]
+        files = [Path(file)] + [f for f in importable_files(Path(file).parent) if f != Path(file)]
     else:
         try:
             found = importlib.util.find_spec(module.split(".")[0]) and \
@@ -400,8 +434,12 @@ def import_entry(spec: str, cwd: Path | None = None, kind: str = "entry") -> Ent
         if found is not None and found.origin and found.origin not in ("built-in", "frozen"):
             files = _package_files(Path(found.origin), module)
         version = _dist_version(module)
+        if len(files) == 1 and not version:    # a lone module beside others, not installed
+            files += [f for f in importable_files(files[0].parent) if f != files[0]]
     digest = source_digest(files, (target, version))
-    factory = ImportedFactory(module, file, attr, digest, (str(cwd),))
+    # like ``python file.py``: the file's own folder first, then the working directory
+    path = tuple(dict.fromkeys(([str(Path(file).parent)] if is_file else []) + [str(cwd)]))
+    factory = ImportedFactory(module, file, attr, digest, path)
     error = ""
     try:
         obj = factory.resolve()
@@ -412,9 +450,17 @@ def import_entry(spec: str, cwd: Path | None = None, kind: str = "entry") -> Ent
     factory = replace(factory, name=name)
     robots, privileged, probe_error = (None, False, error) if obj is None else _probe(factory, obj)
     source = source_digest([], (digest, name, where or "", kind))
-    return _entry(name, factory, where, robots, privileged, source,
-                  f"{target}" + (f" ({version})" if version else ""), kind,
-                  budget=None)
+    entry = _entry(name, factory, where, robots, privileged, source,
+                   f"{target}" + (f" ({version})" if version else ""), kind, budget=None)
+    BROKEN.pop(entry.name, None)
+    if probe_error:
+        BROKEN[entry.name] = probe_error
+    return entry
+
+
+#: entry name -> the error its import path (or its factory, for the first track) raised in
+#: the main process: its episodes will fail with it (``assm-leaderboard`` says so up front)
+BROKEN: dict[str, str] = {}
 
 
 def entry_from(obj, name: str | None = None, where: str | None = None) -> Entry:

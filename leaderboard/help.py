@@ -81,12 +81,14 @@ cache: every finished episode is stored in --cache (default leaderboard/output/c
   --step-time-limit, code version, model files; for your own entries also their source
   files or package version and settings); a rerun skips stored episodes and an
   interrupted run (Ctrl-C) resumes. Failed episodes are stored too (status column:
-  failed or diverged, with the message); --retry-failed runs them again.
+  failed or diverged, with the message); --retry-failed runs them again, --rerun-own
+  runs your own entries again (after changing a data file they read). Exit status 1:
+  some episodes of this run failed (every table is still written).
 
 kernels: before the local workers start, the numba kernels of the robots and of the aSSM
   are compiled once in the main process, which says so, robot by robot (a first run:
-  tens of seconds each, about 90 s in all; numba caches them on disk, later runs load
-  them in about a second). joblib may replace a worker process between two episodes
+  tens of seconds each, 60-70 s in all for the quick grid on a 2-core machine; numba
+  caches them on disk, later runs load them in about a second). joblib may replace a worker process between two episodes
   (its memory guard); that loses no episode, and its "A worker stopped" warning is not
   shown.
 
@@ -103,7 +105,7 @@ your own entries (docs/leaderboard.md): --entry, --agent and --model add rows; a
   own cells; the others are kept. Each run writes manifest.json (versions, command,
   entries, model file hashes, cells).
       assm-leaderboard --quick --entry examples/my_pd.py:MyPD
-      assm-leaderboard --quick --agent ppo.zip --model mine=models/trunk_5d_adiabatic_qpr.npz
+      assm-leaderboard --quick --agent ppo.zip --model mine=models/trunk_adiabatic_qpr.npz
 """
 
 

@@ -25,6 +25,8 @@ from .grid import run_job
 
 #: entry families whose controllers call numba kernels (the aSSM: controllers/ssm/kernels.py)
 KERNEL_FAMILIES = ("aSSM",)
+#: robots whose physics runs numba kernels (the double pendulum is closed-form NumPy)
+KERNEL_ROBOTS = ("trunk", "short_arm", "long_arm")
 
 
 def _dispatchers() -> list:
@@ -67,13 +69,14 @@ def compile_kernels(jobs, stream=sys.stderr) -> float:
     ``stream``; returns the wall time [s]."""
     by_robot: dict[str, str] = {}
     for job in jobs:
-        by_robot.setdefault(env_family(job.env_id)[0], job.env_id)
+        if env_family(job.env_id)[0] in KERNEL_ROBOTS:
+            by_robot.setdefault(env_family(job.env_id)[0], job.env_id)
     controllers = {}
     for job in jobs:
         if job.entry.family in KERNEL_FAMILIES:
             controllers.setdefault(job.entry.family, job)
-    if not by_robot:
-        return 0.0
+    if not by_robot and not controllers:
+        return 0.0                      # nothing here runs a numba kernel
     what = ", ".join(list(by_robot) + [f"the {f} controllers" for f in controllers])
     print(f"kernels: preparing the numba kernels of {what} once, in this process, before the "
           "workers start (a first run compiles them, tens of seconds each; numba caches them "

@@ -156,6 +156,19 @@ def _files_of(entry, env_ids) -> list[dict]:
     return list(seen.values())
 
 
+def _rerun_text(entries) -> str:
+    """How to rerun the rows of a run: the command, and for entries given as Python objects
+    (the Python API), which it cannot name, that they go to ``leaderboard.evaluate`` again."""
+    text = ("the same command from the same folder reruns every row of this run (each "
+            "entry's origin names its file or package); --controllers/--envs/--seeds narrow it "
+            "to one row")
+    objects = [e["name"] for e in entries if e["kind"] == "python"]
+    if objects:
+        text += (f"; {', '.join(objects)} came as Python objects (leaderboard.evaluate) and are "
+                 "not in the command: pass them to evaluate() again with the same options")
+    return text
+
+
 def build(args, jobs, argv, folder: Path) -> bytes:
     """``manifest.json`` of a run (UTF-8 JSON bytes)."""
     argv = [str(a) for a in (argv if argv is not None else sys.argv[1:])]
@@ -177,9 +190,7 @@ def build(args, jobs, argv, folder: Path) -> bytes:
     data = {
         "format": "assm-gym-leaderboard-manifest-1",
         "command": "assm-leaderboard " + " ".join(argv),
-        "rerun": "the same command from the same folder reruns every row of this run (each "
-                 "entry's origin names its file or package); --controllers/--envs/--seeds "
-                 "narrow it to one row",
+        "rerun": _rerun_text(entries.values()),
         "code_version": code_version(),
         "models_hash": _all_models(),
         "versions": _versions(),

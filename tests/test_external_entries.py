@@ -164,7 +164,7 @@ not_a_controller.robots = ("double_pendulum",)
 '''
 
 
-def test_bad_entries_fail_alone_with_their_message(tmp_path, counted, monkeypatch):
+def test_bad_entries_fail_alone_with_their_message(tmp_path, counted, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "bad.py").write_text(BAD_FILE)
     specs = ["good=bad.py:Good", "raises=bad.py:Raises", "shape=bad.py:Shape", "nan=bad.py:NaN",
@@ -172,7 +172,7 @@ def test_bad_entries_fail_alone_with_their_message(tmp_path, counted, monkeypatc
              "noimport=no_such_module_here:make@pendulum", "noattr=bad.py:Missing@pendulum"]
     argv = sum((["--entry", s] for s in specs), []) + SHORT + ["--step-time-limit", "0.02"] \
         + _io(tmp_path)
-    assert cli.main(argv) == 0
+    assert cli.main(argv) == 1                      # some episodes failed; the board is written
     rows = {r["controller"]: r for r in _rows(tmp_path / "out" / "episodes.csv")}
     assert set(rows) == {s.split("=")[0] for s in specs}
     assert rows["good"]["status"] == "ok" and float(rows["good"]["ise"]) > 0
@@ -185,6 +185,66 @@ def test_bad_entries_fail_alone_with_their_message(tmp_path, counted, monkeypatc
         assert rows[name]["status"] == "failed" and message in rows[name]["error"], rows[name]
     md = (tmp_path / "out" / "leaderboard.md").read_text()
     assert "`raises` failed: RuntimeError: my solver exploded" in md
+    err = capsys.readouterr().err
+    # said once up front (the import, in the main process) and once per message at the end
+    assert "note: noimport cannot be built here (ModuleNotFoundError" in err
+    assert err.count("No module named 'no_such_module_here'") == 2
+    assert "7 episode(s) of this run failed" in err
+    counted.clear()
+    assert cli.main(argv) == 1 and counted == []     # served from the cache, and said so
+    assert "7 of the stored episodes failed or diverged" in capsys.readouterr().err
+
+
+HELPER = "GAIN = {gain}\n"
+USES_HELPER = '''
+import numpy as np
+from controllers import Controller
+from gains import GAIN                  # a module beside this file
+
+class P(Controller):
+    name = "helped"
+    robots = ("double_pendulum",)
+    def act(self, obs, info):
+        tip, target, _ = self.spec.split(obs)
+        gain = GAIN * float(np.load("gain.npy")) if __import__("os").path.exists("gain.npy") else GAIN
+        return np.clip(gain * (target - tip), self.spec.u_low, self.spec.u_high)
+'''
+
+
+def test_a_file_entry_imports_and_hashes_the_modules_beside_it(tmp_path, counted, monkeypatch,
+                                                               capsys):
+    import numpy as np
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "entry.py").write_text(USES_HELPER)
+    (mine / "gains.py").write_text(HELPER.format(gain=5.0))
+    monkeypatch.chdir(tmp_path)                      # not the entry's folder: as python mine/entry.py
+    argv = ["--entry", "mine/entry.py:P"] + SHORT + _io(tmp_path)
+
+    def ise():
+        return float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"])
+
+    assert cli.main(argv) == 0 and len(counted) == 1
+    first = ise()
+    (mine / "gains.py").write_text(HELPER.format(gain=9.0))   # only the helper changes
+    counted.clear()
+    assert cli.main(argv) == 0 and len(counted) == 1 and ise() != first
+    second = ise()
+    # a data file the controller reads is not in the key: served, until --rerun-own
+    np.save(tmp_path / "gain.npy", 2.0)
+    counted.clear()
+    assert cli.main(argv) == 0 and counted == [] and ise() == second
+    assert cli.main(argv + ["--rerun-own"]) == 0 and len(counted) == 1 and ise() != second
+
+
+def test_where_naming_a_robot_the_controller_does_not_run_on_is_refused(tmp_path, counted,
+                                                                        monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad.py").write_text(BAD_FILE)
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["--entry", "bad.py:Good@trunk"] + SHORT + _io(tmp_path))
+    assert exit_.value.code == 2 and counted == []
+    assert "names the trunk, but it runs on the double_pendulum only" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("spec, message", [
@@ -302,6 +362,12 @@ def test_the_python_api_takes_a_class_defined_in_a_notebook(tmp_path, counted):
     names = [c["controller"] for c in board.table("DoublePendulum-Track-v0")]
     assert board.rank(names[0], "DoublePendulum-Track-v0") == 1 and len(names) == 2
     assert "## DoublePendulum-Track-v0" in board.markdown and board.out == tmp_path / "out"
+    cell = board.table("DoublePendulum-Track-v0")[0]
+    assert isinstance(cell["ise_median"], float) and isinstance(cell["privileged"], bool)
+    assert board.failed == []
+    manifest_ = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert "notebook-p came as Python objects" in manifest_["rerun"]
+    assert "notebook-p passed as Python objects" in board.markdown
 
 
 def test_the_time_tube_column_keeps_zero_input_off_the_top_on_the_arms():

@@ -162,7 +162,7 @@ def test_broken_controllers_are_failed_rows(tmp_path, counted, monkeypatch):
                                                        privileged=True))
     argv = ["--envs", ENV, "--controllers", "raises", "zero-input", "nan", "liar", "--seeds", "0",
             "--noise", "none", "--max-steps", "20"] + _io(tmp_path)
-    assert cli.main(argv) == 0
+    assert cli.main(argv) == 1                 # 3 failed episodes; every table still written
     out = tmp_path / "out"
     rows = {r["controller"]: r for r in _rows(out / "episodes.csv")}
     assert rows["zero-input"]["status"] == "ok" and float(rows["zero-input"]["ise"]) > 0
@@ -175,7 +175,7 @@ def test_broken_controllers_are_failed_rows(tmp_path, counted, monkeypatch):
     assert "`raises` failed: RuntimeError: solver exploded" in md
     # the failure is stored; --retry-failed runs exactly the failed episodes again
     counted.clear()
-    assert cli.main(argv + ["--retry-failed"]) == 0
+    assert cli.main(argv + ["--retry-failed"]) == 1          # they fail again
     assert sorted(j.entry.name for j in counted) == ["liar", "nan", "raises"]
 
 

@@ -92,7 +92,7 @@ def test_settings_group_and_flat_names():
     assert task_family(make_task("pacman_obstacles", 0)) == "obstacles"
     assert task_family(make_task("trunk_random", 0)) == "free"
     assert closed_loop("long_arm", "planar") is closed_loop("long_arm", "free")
-    with pytest.raises(KeyError, match="known"):
+    with pytest.raises(ValueError, match="known"):
         closed_loop("octopus")
 
 

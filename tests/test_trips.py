@@ -28,7 +28,9 @@ def test_assm_learn_checks_its_lists_before_reading_or_fitting(argv, message, ca
 
 def test_help_texts_show_defaults_and_robots(capsys, monkeypatch):
     monkeypatch.setenv("COLUMNS", "250")              # no line breaks inside the phrases
-    for main, words in ((learning.main, ["(default: adiabatic,first,zeroth)", "(default: qpr,midw)"]),
+    for main, words in ((learning.main, ["(default: adiabatic,first,zeroth)", "(default: qpr,midw)",
+                                         "long_arm: dim=4, n-w=2, n-r=1, copies=5, stride=5",
+                                         "tangent=svd"]),
                         (probing.main, ["double_pendulum, trunk, short_arm, long_arm",
                                         "trunk: static=levels, n-static=25",
                                         "long_arm: static=workspace", "default 2)"])):
@@ -101,3 +103,12 @@ def test_rendered_frames_have_a_legend_and_no_empty_panel(env_id, panels, obstac
     for ax in fig.axes:        # every panel draws something (no empty one)
         assert ax.lines or ax.collections
     env.close()
+
+
+def test_pendulum_only_grids_prepare_no_kernels(capsys):
+    """The pendulum's physics is NumPy: a grid of it alone says nothing about kernels."""
+    from leaderboard.entries import ENTRIES
+    from leaderboard.grid import Job
+    from leaderboard.kernels import compile_kernels
+    job = Job(ENTRIES["zero-input"], "assm_gym/DoublePendulum-Track-v0", 0, "none", 0.0)
+    assert compile_kernels([job]) == 0.0 and "kernels" not in capsys.readouterr().err

@@ -87,7 +87,7 @@ def _per_robot(key: str, fallback=None) -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The ``assm-train`` command line; every option says its default."""
     p = argparse.ArgumentParser(prog="assm-train", description=_train.__doc__.split("\n\n")[0])
-    p.add_argument("robot", help=f"one of {sorted(ROBOTS)} (or pendulum, or an env id)")
+    p.add_argument("robot", help=f"one of {', '.join(sorted(ROBOTS))} (or pendulum, or an env id)")
     p.add_argument("--steps", type=int, default=None,
                    help="total env steps to reach (continuing: the new total, above the "
                         f"steps done); default per robot: {_per_robot('steps')}")

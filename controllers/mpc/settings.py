@@ -181,8 +181,9 @@ def env_family(env_id: str) -> tuple[str, str]:
 def closed_loop(robot: str, family: str = "free", preset: str = "tuned",
                 model: str = "adiabatic") -> ClosedLoop:
     """The settings of ``model`` (one of :data:`MODELS`) for ``robot``; a robot without a
-    row for ``family`` uses its "free" one. Raises KeyError for an unknown robot or a
-    model the row has no settings for (no model falls back to another's)."""
+    row for ``family`` uses its "free" one. Raises ValueError for an unknown robot, family,
+    preset or model, and KeyError for a model the row has no settings for (no model falls
+    back to another's)."""
     if family not in FAMILIES:
         raise ValueError(f"family must be one of {FAMILIES}, got {family!r}")
     if preset not in PRESETS:
@@ -197,4 +198,4 @@ def closed_loop(robot: str, family: str = "free", preset: str = "tuned",
                                f"({key[1]} row); it has: {sorted(row)}")
             return row[model]
     robots = sorted({r for r, _, _ in TABLE})
-    raise KeyError(f"no closed-loop settings for robot {robot!r}; known: {robots}")
+    raise ValueError(f"no closed-loop settings for robot {robot!r}; known: {robots}")

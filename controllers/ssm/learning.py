@@ -73,10 +73,33 @@ def learn(data, variants=("adiabatic", "first", "zeroth"), interpolations=("qpr"
     return out
 
 
+def _epilog() -> str:
+    """The learning settings of each preset (:data:`LEARN_PRESETS`; others: GENERIC), and
+    the defaults (:class:`~controllers.ssm.models.SSMModel`'s) of those no preset sets."""
+    import inspect
+    import textwrap
+
+    from .models import SSMModel
+    preset_keys = {k for p in [*LEARN_PRESETS.values(), GENERIC] for k in p}
+    other = {k: v.default for k, v in inspect.signature(SSMModel.__init__).parameters.items()
+             if k in ("stride", "t_max", "fd_order", "ridge", "alignment", "tangent", "forcing")
+             and k not in preset_keys - {"stride"}}
+    name = {"n_copies": "copies"}
+    lines = [textwrap.fill(
+        "the settings of each preset (LEARN_PRESETS; a robot without one: GENERIC); otherwise: "
+        + ", ".join(f"{k.replace('_', '-')}={'none (all of each decay)' if v is None else v}"
+                    for k, v in other.items()), 86)]
+    for key, p in list(LEARN_PRESETS.items()) + [("GENERIC", GENERIC)]:
+        vals = ", ".join(f"{name.get(k, k.replace('_', '-'))}={v}" for k, v in p.items())
+        lines.append(textwrap.fill(vals, 86, initial_indent=f"  {key}: ", subsequent_indent="    "))
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="assm-learn", description="Learn aSSM-reduced models "
                                  "(aSSM, first- and zeroth-order) from a probing data file. The numeric "
-                                 "settings left unset take the preset's values.")
+                                 "settings left unset take the preset's values (below).",
+                                 epilog=_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("data", help="data-set file written by assm-probe")
     ap.add_argument("-o", "--out", default="models", help="output folder (default models/)")
     ap.add_argument("--name", help="file name prefix (default: the robot name)")
