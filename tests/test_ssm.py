@@ -143,6 +143,59 @@ def test_spectral_tangent_recovers_a_weak_slow_pair_that_the_svd_misses():
         StaticSSM(dim=2, n_w=1, n_r=1, tangent="pca")
 
 
+def test_static_gain_control_matrix_is_exact_for_linear_dynamics_in_a_modal_chart():
+    """B = -A_r V^T dx_s/du (controllers/ssm/static.py:static_B): for dx/dt = A x + B u
+    observed in full, the chart V spanning the slow pair's left eigenvectors and
+    A_r = V^T A V, the static-gain matrix is V^T B exactly, whatever the fast mode."""
+    from controllers.ssm.static import static_B
+    rng = np.random.default_rng(7)
+    lam = [-0.2 + 1.5j, -2.0 + 9.0j]
+    T = rng.normal(size=(4, 4))
+    J = np.zeros((4, 4))
+    for k, l in enumerate(lam):
+        J[2 * k:2 * k + 2, 2 * k:2 * k + 2] = [[l.real, l.imag], [-l.imag, l.real]]
+    A = T @ J @ np.linalg.inv(T)
+    B = rng.normal(size=(4, 3))
+    w, vl = np.linalg.eig(A.T)                       # left eigenvectors of A
+    slow = np.argsort(-w.real)[:2]
+    V, _ = np.linalg.qr(np.column_stack([vl[:, slow[0]].real, vl[:, slow[0]].imag]))
+    A_r = V.T @ A @ V
+    gain = -np.linalg.solve(A, B)                    # d x_s / d u
+    np.testing.assert_allclose(static_B(A_r, V, gain, 1), V.T @ B, atol=1e-10)
+    # with p copies of a static observable: the same B
+    V3 = np.vstack([V] * 3) / np.sqrt(3)
+    np.testing.assert_allclose(static_B(A_r, V3, gain, 3), np.sqrt(3) * V.T @ B, atol=1e-10)
+
+
+def test_static_gains_are_probed_and_fix_the_models_static_response(pendulum_data, tmp_path):
+    """assm-probe --gain-step records d obs_s/d u at each static point (the pendulum's
+    from its closed-form statics), the file keeps it, and control="static" gives every
+    static point's local model the measured static response: -A_i^-1 B_i du = V_i^T dy_s."""
+    from assm_gym.robots import make_robot
+    data = probe("double_pendulum", seed=0, n_jobs=1, progress=False, grid=2, n_decays=3,
+                 t_decay=20.0, t_ctrl=1.0, t_large=20.0, gain_step=0.02)
+    data.save(tmp_path / "g.npz")
+    data = load_dataset(tmp_path / "g.npz")
+    assert "static gains" in data.summary()
+    robot = make_robot("double_pendulum")
+    for d in data.decays:
+        th = d.obs_s[:2]
+        eps = 1e-6                                   # d u_s / d theta of the closed form, inverted
+        J = np.column_stack([(robot.static_input(th + eps * e) - robot.static_input(th - eps * e))
+                             / (2 * eps) for e in np.eye(2)])
+        np.testing.assert_allclose(d.static_gain[:2], np.linalg.inv(J), rtol=2e-3, atol=1e-6)
+        np.testing.assert_allclose(d.static_gain[2:], 0.0, atol=1e-9)   # at rest: no velocity
+    fits = fit_static(data, **SETTINGS, control="static")
+    for ssm, B, d in zip(fits.ssms, fits.B, data.decays):
+        A = ssm.R_[:, :2]
+        np.testing.assert_allclose(-np.linalg.solve(A, B), ssm.V_.T @ d.static_gain, atol=1e-10)
+    # data without gains is refused, saying how to probe them
+    with pytest.raises(ValueError, match="gain-step"):
+        fit_static(load_dataset(pendulum_data), **SETTINGS, control="static")
+    with pytest.raises(ValueError, match="control"):
+        fit_static(data, **SETTINGS, control="measured")
+
+
 # -- interpolation ---------------------------------------------------------------------------------
 def test_midw_reproduces_nodes_and_is_a_convex_combination():
     rng = np.random.default_rng(2)

@@ -123,34 +123,35 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
                                        tpwl=True),
     ("trunk", "obstacles", "paper"): _paper(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft"), tpwl=True),
-    # benchmarks/results/mpc_sweep_short_arm_free_summary.csv: horizon {5, 10} x Ru {1e-3 ..
-    # 1e-6} x input cost {total, target}, seeds 101-105; median ISE [m^2 s] (IQR / median,
-    # seeds that can be left out without changing the choice): aSSM 0.00134 (0.33, 5/5;
-    # "target", centred on the learned static map, 5.2x), first 0.0114 (0.92, 3/5;
-    # horizon 5 1.14x), zeroth 0.0474 (1.27, 5/5), Koopman 0.00372 (0.45, 5/5)
-    # issue 19: every arm row with the tip offset (the model's tips shifted by the observed
-    # tip's offset from its tip at r0; d = 0 for Koopman): the arms' rows were swept
-    # without it and the short arm's on its earlier quadratic-R model; rerun their sweeps
+    # benchmarks/results/mpc_sweep_short_arm_free_summary.csv (every row with the tip offset
+    # of issue 19, the aSSM and its first order with their B from the static gains,
+    # control="static"): horizon {5, 10} x Ru {1e-3 .. 1e-6} x input cost {total, target},
+    # seeds 101-105; median ISE [m^2 s] (IQR / median, seeds that can be left out without
+    # changing the choice): aSSM 0.000503 (0.55, 3/5; Ru on the grid's edge), first 0.00454
+    # (0.23, 3/5), zeroth 0.000894 (0.08, 5/5; Ru on the grid's edge), Koopman 0.00371 (0.45,
+    # 5/5). The sweep before (calibrated B, without the tip offset): aSSM 0.00134, first
+    # 0.0114, zeroth 0.0474 (horizon 5, Ru 1e-4), Koopman 0.00372
     ("short_arm", "free", "tuned"): _row(
         "short_arm_4d", "qpr",
-        adiabatic=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total", tip_offset=True),
+        adiabatic=_s(horizon=5, Qz=10.0, Ru=1e-6, input_cost="total", tip_offset=True),
         first=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target", tip_offset=True),
-        zeroth=_s(horizon=5, Qz=10.0, Ru=1e-4, input_cost="target", tip_offset=True),
+        zeroth=_s(horizon=10, Qz=10.0, Ru=1e-6, input_cost="target", tip_offset=True),
         koopman=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total", tip_offset=True)),
     ("short_arm", "free", "paper"): _paper("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8),
                                            koopman_Ru=1.5),
-    # benchmarks/results/mpc_sweep_long_arm_free_summary.csv (issue 26: the probing over the
-    # static workspace, every model relearned from it): horizon 5 (the paper's 0.1 s) x Ru
-    # {1e-2 .. 1e-6} x input cost {total, target} x interpolation {qpr, midw} (aSSM, first
-    # order), seeds 101-105; median ISE [m^2 s] (IQR / median, seeds that can be left out
-    # without changing the choice): aSSM 0.00755 with MIDW (1.6, 1/5: Ru 1e-4 within 1.02x),
-    # first 0.0158 with QPR (1.9, 5/5), zeroth 12.4 (3.1, 2/5, Ru on the grid's edge),
-    # Koopman 0.0156 (2.3, 5/5)
+    # benchmarks/results/mpc_sweep_long_arm_free_summary.csv (the models with their B from
+    # the static gains, control="static"): horizon 5 (the paper's 0.1 s) x Ru {1e-2 .. 1e-6}
+    # x input cost {total, target} x interpolation {qpr, midw} (aSSM, first order), seeds
+    # 101-105; median ISE [m^2 s] (IQR / median, seeds that can be left out without changing
+    # the choice): aSSM 0.00312 with QPR (1.4, 5/5), first 0.0112 with MIDW (4.1, 0/5, Ru on
+    # the grid's edge), zeroth 12.4 (3.1, 2/5, Ru on the grid's edge), Koopman 0.0156 (2.3,
+    # 5/5). With the calibrated B (issue 26's models): aSSM 0.00755 (MIDW, Ru 1e-5), first
+    # 0.0158 (QPR, Ru 1e-5)
     ("long_arm", "free", "tuned"): {
-        "adiabatic": ClosedLoop("long_arm_4d", "midw", _s(horizon=5, Qz=100.0, Ru=1e-5,
-                                                          input_cost="total", tip_offset=True)),
-        "first": ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-5,
-                                                     input_cost="total", tip_offset=True)),
+        "adiabatic": ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-4,
+                                                         input_cost="total", tip_offset=True)),
+        "first": ClosedLoop("long_arm_4d", "midw", _s(horizon=5, Qz=100.0, Ru=1e-6,
+                                                      input_cost="total", tip_offset=True)),
         **_row("long_arm_4d", "midw",
                zeroth=_s(horizon=5, Qz=100.0, Ru=1e-6, input_cost="target", tip_offset=True),
                koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target", tip_offset=True))},

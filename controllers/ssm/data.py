@@ -28,6 +28,8 @@ class DecaySet:
         trajectories: (n_decays, T, n_obs) observables from the release on.
         n_test: the last ``n_test`` decays are the test split.
         dt: sampling step [s].
+        static_gain: d obs_s / d u (n_obs, n_u) at ``u_s`` [observable units per input
+            unit], where the probing measured it (``gain_step``), else None.
     """
 
     u_s: np.ndarray
@@ -36,6 +38,7 @@ class DecaySet:
     trajectories: np.ndarray
     n_test: int
     dt: float
+    static_gain: np.ndarray | None = None
 
     @property
     def train(self) -> list[np.ndarray]:
@@ -111,6 +114,8 @@ class ProbeData:
         if self.large is not None:
             lines.append(f"large-input run about the origin: {self.large.u.shape[0] * self.dt:g} s,"
                          f" delta {self.large.delta}")
+        if all(d.static_gain is not None for d in self.decays):
+            lines.append("static gains at every static point")
         lines.append(f"hash {self.hash[:16]}")
         return "\n".join(lines)
 
@@ -134,6 +139,8 @@ class ProbeData:
             arrays["ctrl_u"] = np.stack([c.u for c in self.controlled])
         if self.large is not None:
             arrays["large_obs"], arrays["large_u"] = self.large.obs, self.large.u
+        if all(d.static_gain is not None for d in self.decays):
+            arrays["static_gain"] = np.stack([d.static_gain for d in self.decays])
         self.hash = atomic_write_npz(path, meta, arrays)
         return self.hash
 
@@ -143,7 +150,9 @@ class ProbeData:
         meta, a = read_npz(path, DATASET_KIND, (DATASET_VERSION,))
         try:
             dt, n_test = float(meta["dt"]), int(meta["n_test"])
-            decays = [DecaySet(a["u_s"][i], a["obs_s"][i], a["z_s"][i], a["decays"][i], n_test, dt)
+            gains = a["static_gain"] if "static_gain" in a else None
+            decays = [DecaySet(a["u_s"][i], a["obs_s"][i], a["z_s"][i], a["decays"][i], n_test, dt,
+                               None if gains is None else gains[i])
                       for i in range(a["u_s"].shape[0])]
             controlled = []
             if "ctrl_obs" in a:

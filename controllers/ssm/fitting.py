@@ -18,7 +18,11 @@ from assm_gym.metrics import nmte_each
 
 from .interp import procrustes
 from .local import LocalSSM
-from .static import StaticSSM, calibrate_B
+from .static import StaticSSM, calibrate_B, static_B
+
+
+#: how a static point's control matrix B_i is learned (``StaticSettings.control``)
+CONTROLS = ("calibrated", "static")
 
 
 @dataclass(frozen=True)
@@ -28,7 +32,9 @@ class StaticSettings:
     truncation ``t_trunc`` and length ``t_max`` of each decay [s], the finite-difference
     order, the ridge, the tangent-basis ``alignment`` ("global": every point in the
     origin's chart V_0; "procrustes": each point's own basis rotated onto V_0) and how a
-    basis is chosen, ``tangent`` ("svd": by variance; "spectral": the slowest modes)."""
+    basis is chosen, ``tangent`` ("svd": by variance; "spectral": the slowest modes), and
+    how each point's control matrix is learned, ``control`` ("calibrated": least squares
+    on its controlled run; "static": from its measured static gain, :func:`.static.static_B`)."""
 
     dim: int = 2
     n_w: int = 3
@@ -41,12 +47,15 @@ class StaticSettings:
     alignment: str = "global"
     stride: int = 1
     tangent: str = "svd"
+    control: str = "calibrated"
 
     def __post_init__(self):
         if self.alignment not in ("global", "procrustes"):
             raise ValueError("alignment must be 'global' or 'procrustes'")
         if self.tangent not in ("svd", "spectral"):
             raise ValueError("tangent must be 'svd' or 'spectral'")
+        if self.control not in CONTROLS:
+            raise ValueError(f"control must be one of {CONTROLS}, got {self.control!r}")
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -62,6 +71,7 @@ class StaticSettings:
         """An unfitted static SSM of these settings (in the chart V if given)."""
         kw = asdict(self)
         kw.pop("alignment")
+        kw.pop("control")
         return StaticSSM(V=V, **kw)
 
 
@@ -100,8 +110,18 @@ def fit_static(data, settings: StaticSettings | None = None, **kw) -> StaticFits
         else:
             own = s.ssm().fit(d)
             ssms.append(s.ssm(own.V_ @ procrustes(own.V_, V0)).fit(d))
+    if s.control == "static" and any(d.static_gain is None for d in data.decays):
+        raise ValueError("control='static' needs the static gains of every static point in "
+                         "the data: probe with gain_step > 0 (assm-probe --gain-step 0.02)")
     B, B1 = [], []
+    A0 = origin.R_[:, :s.dim]                       # the origin's linear part (first order)
     for i, ssm in enumerate(ssms):
+        if s.control == "static":
+            gain = data.decays[i].static_gain
+            B.append(static_B(ssm.R_[:, :s.dim], ssm.V_, gain, s.n_copies))
+            ssm.B_ = B[-1]
+            B1.append(static_B(A0, V0, gain, s.n_copies))
+            continue
         run = data.controlled[i]
         B.append(ssm.calibrate(run))
         B1.append(calibrate_B(run.obs, run.u, run.dt, V0, origin.R_, origin.exps_r_, ssm.y_s_,

@@ -41,11 +41,16 @@ LEARN_PRESETS: dict[str, dict] = {
     # a linear R, as every soft robot here: with n_r = 2 the interpolated quadratic parts make
     # GuSTO reject 45-95 SCP steps per training episode and the aSSM MPC lose to its zeroth
     # order; with n_r = 1 none (benchmarks/model_vs_koopman.py; test NMTE 0.54% against 0.32%)
-    "short_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, t_trunc=0.2, grid="tip"),
+    # the arms' B_i from their measured static gains (control="static"): on the training
+    # seeds 101-105 of the *-Random-v0 tasks at the tuned rows, the aSSM MPC's median ISE
+    # 0.68x (short arm) and 0.41x (long arm) of the calibrated B's (docs/mpc.md); the
+    # trunk keeps its calibrated B (the static one: 9.4x on its training seeds)
+    "short_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, t_trunc=0.2, grid="tip", control="static"),
     # the long arm is slow (0.22 Hz): delays tau = 5 dt = 0.1 s so the delay vector spans
     # 0.4 s; a linear R (test NMTE 1.47% against 4.01% with n_r = 2, 30 s prediction 16-18%
     # against 24%)
-    "long_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, stride=5, t_trunc=0.5, grid="tip"),
+    "long_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, stride=5, t_trunc=0.5, grid="tip",
+                     control="static"),
 }
 GENERIC = dict(dim=2, n_w=3, n_r=3, n_copies=1, t_trunc=0.5, grid="tip")
 
@@ -82,7 +87,8 @@ def _epilog() -> str:
     from .models import SSMModel
     preset_keys = {k for p in [*LEARN_PRESETS.values(), GENERIC] for k in p}
     other = {k: v.default for k, v in inspect.signature(SSMModel.__init__).parameters.items()
-             if k in ("stride", "t_max", "fd_order", "ridge", "alignment", "tangent", "forcing")
+             if k in ("stride", "t_max", "fd_order", "ridge", "alignment", "tangent", "forcing",
+                      "control")
              and k not in preset_keys - {"stride"}}
     name = {"n_copies": "copies"}
     lines = [textwrap.fill(
@@ -123,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--qpr-grid", choices=["tip", "reduced"], help="grid for QPR models only")
     ap.add_argument("--forcing", choices=["taylor", "interpolated"], help="static forcing "
                     "between static points: Taylor-corrected (default) or u_s interpolated")
+    ap.add_argument("--control", choices=["calibrated", "static"], help="each static point's "
+                    "control matrix: least squares on its controlled run (calibrated, default) or "
+                    "from its measured static gain (static; the data needs assm-probe --gain-step)")
     ap.add_argument("--variants", default="adiabatic,first,zeroth",
                     help=f"comma list of {', '.join(VARIANTS)} (default: adiabatic,first,zeroth)")
     ap.add_argument("--interp", default="qpr,midw",
@@ -158,9 +167,13 @@ def main(argv=None) -> int:
         return 2
     settings = {k: getattr(a, k) for k in ("dim", "n_w", "n_r", "n_copies", "stride", "t_trunc",
                                            "t_max", "fd_order", "ridge", "alignment", "grid",
-                                           "qpr_grid", "forcing", "tangent")}
+                                           "qpr_grid", "forcing", "tangent", "control")}
     t0 = time.perf_counter()
-    models = learn(data, variants, interps, a.preset, **settings)
+    try:
+        models = learn(data, variants, interps, a.preset, **settings)
+    except ValueError as e:          # e.g. control="static" on data without static gains
+        print(f"assm-learn: {e}", file=sys.stderr)
+        return 2
     fit_s = time.perf_counter() - t0
     fits = models.pop("_fits")
     out = Path(a.out)

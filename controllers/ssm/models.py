@@ -53,6 +53,10 @@ class SSMModel:
         alignment: "global" (chart V_0 for all points) or "procrustes".
         tangent: how the origin's chart V_0 is chosen: "svd" (by variance) or "spectral"
             (the slowest d modes of a linear fit of the decays; :mod:`.tangent`).
+        control: how each static point's B_i (and the first order's) is learned:
+            "calibrated" (least squares on its controlled run, eq. control_calib) or
+            "static" (B_i = -A_i V_i^T dy_s/du from its measured static gain; the data
+            must hold the gains, ``assm-probe --gain-step``).
         interpolation: "midw" or "qpr" (ignored by the zeroth order).
         grid: grid coordinates q: "tip" (the static tip z_s, e.g. the pendulum's angles,
             the trunk's MIDW grid) or "reduced" (the first ``grid_dim`` coordinates of
@@ -81,12 +85,13 @@ class SSMModel:
                  ridge: float = 0.0, alignment: str = "global", interpolation: str = "qpr",
                  grid: str = "tip", grid_dim: int = 2, midw_k: int = 8, midw_l: float = 2.0,
                  qpr_degree: int = 2, anchor: str = "grid", stride: int = 1,
-                 forcing: str = "taylor", tangent: str = "svd") -> None:
+                 forcing: str = "taylor", tangent: str = "svd",
+                 control: str = "calibrated") -> None:
         self.dim, self.n_w, self.n_r, self.n_copies = dim, n_w, n_r, n_copies
         self.t_trunc, self.t_max, self.fd_order, self.ridge = t_trunc, t_max, fd_order, ridge
         self.alignment, self.interpolation, self.grid = alignment, interpolation, grid
         self.grid_dim, self.midw_k, self.midw_l, self.qpr_degree = grid_dim, midw_k, midw_l, qpr_degree
-        self.anchor, self.stride, self.tangent = anchor, stride, tangent
+        self.anchor, self.stride, self.tangent, self.control = anchor, stride, tangent, control
         if forcing not in ("taylor", "interpolated"):
             raise ValueError("forcing must be 'taylor' or 'interpolated'")
         self.forcing = forcing

@@ -8,7 +8,10 @@ For N_u static inputs u_s (the zero input always included):
   (knots every ``knot_dt`` seconds, each input's knot values stratified over
   [-delta, delta], joined by a monotone cubic so |u_d| <= delta), for calibrating B;
 - one run about the origin with large deviations (``delta_large``) for the zeroth-order
-  B(0).
+  B(0);
+- with ``gain_step`` > 0, the static gain d obs_s / d u at each static point: the settled
+  observable under u_s +- gain_step * half-range along each input (:func:`static_gain`),
+  for the static-gain control matrix (``control="static"`` in the learning).
 
 Only the robot's ``observable()`` is recorded (the tip, or the pendulum's phase space),
 at the robot's step. Episodes run in parallel through joblib (any joblib backend: loky,
@@ -59,12 +62,15 @@ PRESETS: dict[str, dict] = {
     # its LHS points reached a polar angle of 38 deg, its random tracks go to 52 deg, and
     # 90% of the aSSM MPC's ISE on the training seeds came from beyond 35 deg); the
     # controlled runs' |u_d| is 10% of the bound (4.5 of 45 N m, 2 of 20 N m)
+    # The arms also record each static point's static gain (gain_step: central differences
+    # of the static observable, +-2% of the half range per input) for the static-gain
+    # control matrix (docs/methods.md, "Control calibration").
     "short_arm": dict(static="random", n_static=60, n_decays=8, n_test=2, t_decay=2.5,
                       t_push=0.5, push=0.3, t_ctrl=10.0, delta=4.5, knot_dt=0.2,
-                      t_large=40.0, delta_large="auto", settle=0.0),
+                      t_large=40.0, delta_large="auto", settle=0.0, gain_step=0.02),
     "long_arm": dict(static="workspace", n_static=40, n_decays=8, n_test=2, t_decay=6.0,
                      t_push=1.0, push=0.3, t_ctrl=15.0, delta=2.0, knot_dt=0.5,
-                     t_large=40.0, delta_large="auto", settle=0.0),
+                     t_large=40.0, delta_large="auto", settle=0.0, gain_step=0.02),
 }
 GENERIC = dict(static="random", n_static=16, n_decays=3, n_test=1, t_decay=5.0, t_push=1.0,
                push=0.3, t_ctrl=10.0, delta=0.1, knot_dt=0.3, t_large=20.0,
@@ -75,7 +81,7 @@ def preset(robot_name: str, **overrides) -> dict:
     """The probing parameters for ``robot_name`` with ``overrides`` applied."""
     p = dict(PRESETS.get(robot_name, GENERIC))
     unknown = set(overrides) - set(p) - {"n_static", "levels", "grid", "half_width", "static",
-                                         "candidates"}
+                                         "candidates", "gain_step"}
     if unknown:
         raise ValueError(f"unknown probing parameters {sorted(unknown)}")
     p.update({k: v for k, v in overrides.items() if v is not None})
@@ -176,7 +182,10 @@ def _episode(spec, job: dict) -> dict:
     robot = _get_robot(spec)
     u_s = np.asarray(job["u_s"], dtype=float)
     if job["kind"] == "static":
-        return {"x": robot.equilibrium(u_s)}
+        out = {"x": robot.equilibrium(u_s)}
+        if job.get("gain_step"):
+            out["gain"] = static_gain(robot, u_s, job["gain_step"])
+        return out
     rng = np.random.default_rng(job["seed"])
     dt = robot.dt
     obs_s, z_s = _settle(robot, u_s, int(round(job["settle"] / dt)), job.get("x_s"))
@@ -191,6 +200,26 @@ def _episode(spec, job: dict) -> dict:
     ud = lhs_signal(n, dt, job["delta"], job["knot_dt"], rng, robot.n_u)
     U = np.stack([robot.check_input(u)[0] for u in u_s + ud])  # what the robot applies
     return {"obs": robot.record(U), "u": U, "obs_s": obs_s, "z_s": z_s}
+
+
+def static_gain(robot, u_s, step: float) -> np.ndarray:
+    """The static gain d obs_s / d u (n_obs, n_u) at the static input ``u_s``: central
+    differences of the observable at rest under u_s +- step * half-range along each input
+    (one-sided where the box ends), as an experimenter measures it by holding the inputs
+    and reading the settled observable."""
+    half = 0.5 * (robot.u_high - robot.u_low)
+    u_s = np.asarray(u_s, dtype=float)
+    cols = []
+    with robot.preserved():
+        def rest(u):
+            robot.state = robot.equilibrium(u)
+            return robot.observable().copy()
+        for k in range(robot.n_u):
+            hi, lo = u_s.copy(), u_s.copy()
+            hi[k] = min(u_s[k] + step * half[k], robot.u_high[k])
+            lo[k] = max(u_s[k] - step * half[k], robot.u_low[k])
+            cols.append((rest(hi) - rest(lo)) / (hi[k] - lo[k]))
+    return np.stack(cols, axis=1)
 
 
 def _tip_index(robot) -> np.ndarray:
@@ -285,7 +314,9 @@ def probe(robot, seed: int = 0, n_jobs: int = 1, backend: str | None = None,
         parts_dir = Path(parts_dir)
         parts_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    statics = _run_jobs(spec, [dict(kind="static", u_s=u.tolist(), key=f"{tag}_s{i}")
+    gain_step = float(params.get("gain_step", 0.0))
+    statics = _run_jobs(spec, [dict(kind="static", u_s=u.tolist(), key=f"{tag}_s{i}",
+                                    gain_step=gain_step)
                                for i, u in enumerate(U_s)], n_jobs, backend, progress,
                         parts_dir, f"statics {robot.name}")
     X_s = [r["x"] for r in statics]
@@ -310,7 +341,7 @@ def probe(robot, seed: int = 0, n_jobs: int = 1, backend: str | None = None,
     for i, u in enumerate(U_s):
         rs = res[i * nd:(i + 1) * nd]
         decays.append(DecaySet(u, rs[0]["obs_s"], rs[0]["z_s"], np.stack([r["obs"] for r in rs]),
-                               n_test, robot.dt))
+                               n_test, robot.dt, statics[i].get("gain")))
     off = len(U_s) * nd
     for i, u in enumerate(U_s):
         r = res[off + i]
@@ -337,7 +368,7 @@ def _kv(s: str):
 
 STATIC_SCHEMES = ("random", "workspace", "levels", "pendulum_grid")
 _OPTIONS = ("static", "n_static", "n_decays", "n_test", "t_decay", "t_push", "push", "t_ctrl",
-            "delta", "knot_dt", "t_large", "grid", "delta_large")
+            "delta", "knot_dt", "t_large", "grid", "delta_large", "gain_step")
 
 
 def _epilog() -> str:
@@ -395,7 +426,10 @@ def build_parser() -> argparse.ArgumentParser:
                            ("delta", float, "bound of the controlled deviations (input units)"),
                            ("knot-dt", float, "knot spacing of the random deviations [s]"),
                            ("t-large", float, "length of the large-input run [s]"),
-                           ("grid", int, "pendulum: static grid size per angle")]:
+                           ("grid", int, "pendulum: static grid size per angle"),
+                           ("gain-step", float, "static gains measured at each static point by "
+                            "central differences of this fraction of the input half-range (0: "
+                            "none)")]:
         ap.add_argument(f"--{name}", type=typ, default=None,
                         help=hlp + " (default: the robot's preset)")
     ap.add_argument("--delta-large", default=None,
@@ -413,7 +447,7 @@ def main(argv=None) -> int:
     out = Path(args.out or f"data/{args.robot}_s{args.seed}.npz")
     over = {k.replace("-", "_"): getattr(args, k.replace("-", "_")) for k in
             ["static", "n-static", "n-decays", "n-test", "t-decay", "t-push", "push", "t-ctrl",
-             "delta", "knot-dt", "t-large", "grid"]}
+             "delta", "knot-dt", "t-large", "grid", "gain-step"]}
     if args.delta_large is not None:
         over["delta_large"] = args.delta_large if args.delta_large == "auto" else float(args.delta_large)
     kw = dict(_kv(s) for s in args.robot_kw)

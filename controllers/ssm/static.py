@@ -212,4 +212,18 @@ def calibrate_B(obs, u, dt, V, R, exps_r, y_s, u_s, n_copies, fd_order=8, stride
     return B.T
 
 
-__all__ = ["StaticSSM", "calibrate_B"]
+def static_B(A, V, gain, n_copies: int) -> np.ndarray:
+    """B (d x n_u) from a static point's static gain (``control="static"``).
+
+    At rest under u_s + du the linear part dr/dt = A r + B du holds r = -A^-1 B du, and
+    the settled delay vector moves by p copies of gain du (``gain`` = d obs_s / d u,
+    (n_obs, n_u)), so r = V^T dy_s: B = -A V^T dy_s/du. Exact for linear dynamics in a
+    chart that projects along the modes it does not keep; it fixes the model's static
+    response to the robot's measured one, where a least-squares fit on a controlled run
+    (:func:`calibrate_B`) also fits directions the run barely excites.
+    """
+    dy = np.tile(np.asarray(gain, dtype=float), (int(n_copies), 1))     # (p, n_u)
+    return -np.asarray(A) @ np.asarray(V).T @ dy
+
+
+__all__ = ["StaticSSM", "calibrate_B", "static_B"]
