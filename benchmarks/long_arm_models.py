@@ -25,7 +25,12 @@ Per model:
 Experiments beside the package's learning: ``--spectral-chart orthogonal`` projects the
 delay vectors orthogonally onto the kept modes' right eigenvectors instead of along the
 other modes (controllers/ssm/tangent.py says why the package does the latter),
-``--forcing interpolated`` interpolates the static inputs instead of the Taylor forcing.
+``--forcing interpolated`` interpolates the static inputs instead of the Taylor forcing,
+``--control calibrated`` takes the least-squares input matrices instead of the static-gain
+ones. The runs committed before the arms took the static-gain input matrix (every
+``benchmarks/results/long_arm_models*.txt`` but ``..._8d_static.txt``) used the calibrated
+one: add ``--control calibrated`` to their commands to reproduce them (the 160-point data
+file of ``--data data/long_arm_n160.npz`` holds no static gains).
 
 Ends with ``name=value`` lines: ``<model>_test_nmte``, ``<model>_mode1_err``,
 ``<model>_mode2_err`` (relative; 1 where the model holds no such pair),
@@ -91,6 +96,8 @@ def main(argv=None) -> int:
                          "projection onto their right eigenvectors' span; default modal)")
     ap.add_argument("--forcing", choices=("taylor", "interpolated"), default=None,
                     help="the aSSM's static-input forcing (default: the preset's, taylor)")
+    ap.add_argument("--control", choices=("calibrated", "static"), default=None,
+                    help="the static points' input matrices (default: the preset's, static)")
     ap.add_argument("--Ru", type=float, default=None, help="the closed loop's Ru (default: the row's)")
     ap.add_argument("--input-cost", choices=("total", "target"), default=None,
                     help="the closed loop's input cost (default: the row's)")
@@ -122,7 +129,7 @@ def main(argv=None) -> int:
             lam, Phi, _, amp = modal(Ys, dt, rank)
             return lam, Phi, Phi, amp
         tangent.dmd = dmd_orthogonal
-    extra = {"forcing": args.forcing} if args.forcing else {}
+    extra = {k: v for k, v in (("forcing", args.forcing), ("control", args.control)) if v}
     N = int(row.settings.cost.horizon)
     heads = []
 
