@@ -80,7 +80,8 @@ def _parser() -> argparse.ArgumentParser:
                         "dask (default: none)")
     p.add_argument("--out", type=Path,
                    help="output folder, replaced as a whole (default: leaderboard/output/MODE "
-                        "of the package)")
+                        "of the package; MODE-yours for a run with entries of your own, so "
+                        "that it leaves the mode's board as it is)")
     p.add_argument("--cache", type=Path, default=CACHE,
                    help="episode cache folder (default: leaderboard/output/cache of the package)")
     p.add_argument("--retry-failed", action="store_true",
@@ -295,7 +296,8 @@ def _arguments(argv, extra=None):
         parser.error("--scheduler is for --backend dask")
     notes = _check_pairs(parser, entries, args.envs) if (args.controllers or args.external) \
         and args.envs else []
-    args.out = args.out or OUTPUT / mode
+    # a run with entries of your own writes beside the mode's board, not over it
+    args.out = args.out or OUTPUT / (f"{mode}-yours" if args.external else mode)
     _check_out(parser, args.out)
     _check_writable(parser, args.cache, "cache")
     if args.update_reference:

@@ -413,3 +413,17 @@ def test_the_walkthrough_shows_the_example_file_as_it_is():
     assert len(code.splitlines()) < 30
     readme = (ROOT / "README.md").read_text()
     assert "docs/leaderboard.md" in readme and "- **Cache and resume**" not in readme
+
+
+def test_a_run_with_your_entries_writes_beside_the_modes_board(tmp_path, counted, monkeypatch):
+    """Without --out, entries of your own go to leaderboard/output/MODE-yours/, so that the
+    board `make leaderboard` wrote (MODE/) stays as it was."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad.py").write_text(BAD_FILE)
+    monkeypatch.setattr(cli, "OUTPUT", tmp_path / "output")
+    board = tmp_path / "output" / "custom"
+    board.mkdir(parents=True)
+    (board / "leaderboard.md").write_text("the mode's board")
+    assert cli.main(["--entry", "bad.py:Good"] + SHORT + ["--cache", str(tmp_path / "cache")]) == 0
+    assert (tmp_path / "output" / "custom-yours" / "leaderboard.md").is_file()
+    assert (board / "leaderboard.md").read_text() == "the mode's board"
