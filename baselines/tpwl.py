@@ -578,13 +578,13 @@ def main(argv=None) -> int:
     ap.add_argument("--knot-dt", type=float, default=DEFAULTS["knot_dt"],
                     help="knot spacing of the input sequences [s]")
     ap.add_argument("--modes", type=int, default=DEFAULTS["n_modes"],
-                    help="POD modes (reduced state dimension = 2 x modes)")
+                    help="POD modes; the reduced state has 2 x modes dimensions")
     ap.add_argument("--threshold", type=float, default=DEFAULTS["threshold"],
                     help="relative roll-out error that adds a point")
     ap.add_argument("--floor-share", type=float, default=DEFAULTS["floor_share"],
                     help="error denominator floor, share of the largest training norm")
     ap.add_argument("--max-refine", type=int, default=DEFAULTS["max_refine"],
-                    help="refinement passes by the one-step error (0: the roll-out rule only)")
+                    help="refinement passes by the one-step error; 0 keeps the roll-out rule only")
     ap.add_argument("--seed", type=int, default=DEFAULTS["seed"], help="seed of the training runs")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     a = ap.parse_args(argv)

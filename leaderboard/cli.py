@@ -326,8 +326,8 @@ def _arguments(argv, extra=None):
                          f"noise repeats the same episode, seed {seeds[0]} stands for all")
     for e in args.external:
         if e.name in external.BROKEN:
-            notes.append(f"note: {e.name} cannot be built here ({external.BROKEN[e.name]}); its "
-                         "episodes are marked failed with that message")
+            notes.append(f"note: entry `{e.name}` cannot be built here ({external.BROKEN[e.name]}); "
+                         "its episodes are marked failed with that message")
     for note in notes:
         print(note, file=sys.stderr)
     return args, jobs, notes

@@ -164,8 +164,10 @@ def _rerun_text(entries) -> str:
             "to one row")
     objects = [e["name"] for e in entries if e["kind"] == "python"]
     if objects:
-        text += (f"; {', '.join(objects)} came as Python objects (leaderboard.evaluate) and are "
-                 "not in the command: pass them to evaluate() again with the same options")
+        one = len(objects) == 1
+        text += (f"; {', '.join(objects)} came as {'a Python object' if one else 'Python objects'} "
+                 f"(leaderboard.evaluate) and {'is' if one else 'are'} not in the command: pass "
+                 f"{'it' if one else 'them'} to evaluate() again with the same options")
     return text
 
 

@@ -187,7 +187,7 @@ def test_bad_entries_fail_alone_with_their_message(tmp_path, counted, monkeypatc
     assert "`raises` failed: RuntimeError: my solver exploded" in md
     err = capsys.readouterr().err
     # said once up front (the import, in the main process) and once per message at the end
-    assert "note: noimport cannot be built here (ModuleNotFoundError" in err
+    assert "note: entry `noimport` cannot be built here (ModuleNotFoundError" in err
     assert err.count("No module named 'no_such_module_here'") == 2
     assert "7 episode(s) of this run failed" in err
     counted.clear()
@@ -366,7 +366,7 @@ def test_the_python_api_takes_a_class_defined_in_a_notebook(tmp_path, counted):
     assert isinstance(cell["ise_median"], float) and isinstance(cell["privileged"], bool)
     assert board.failed == []
     manifest_ = json.loads((tmp_path / "out" / "manifest.json").read_text())
-    assert "notebook-p came as Python objects" in manifest_["rerun"]
+    assert "notebook-p came as a Python object (leaderboard.evaluate) and is not" in manifest_["rerun"]
     assert "notebook-p passed as Python objects" in board.markdown
 
 

@@ -44,6 +44,7 @@ def test_help_texts_show_defaults_and_robots(capsys, monkeypatch):
         tpwl.main(["--help"])
     text = capsys.readouterr().out
     assert "10% roll-out" in text and "%%" not in text and "(default: 5)" in text
+    assert ") (default" not in " ".join(text.split())     # one aside per option, its default
 
 
 @pytest.mark.parametrize("name, robot", [("short-arm", "short_arm"), ("short_arm", "short_arm"),
