@@ -236,6 +236,7 @@ def _arguments(argv, extra=None):
                          + (f" and installed: {list(installed)}" if installed else "")
                          + " (--list says where each runs)")
     args.external = list(extra or [])
+    external.BROKEN.clear()            # this run's import errors only
     try:
         args.external += [external.import_entry(s) for s in args.entry]
         args.external += [external.agent_entry(s, args.agent_algo) for s in args.agent]
