@@ -102,6 +102,10 @@ class SB3Policy(Controller):
         if space is not None and space.shape != (expected,):
             raise ValueError(f"{self.name}: model observes shape {space.shape}, the env gives "
                              f"({expected},): trained on another robot or preview?")
+        act_space = getattr(self.model, "action_space", None)
+        if act_space is not None and act_space.shape != (spec.n_u,):
+            raise ValueError(f"{self.name}: model acts with shape {act_space.shape}, the env's "
+                             f"robot takes ({spec.n_u},) inputs: trained on another robot?")
         self._state, self._start, self._prev = None, np.array([True]), None
 
     def policy_input(self, obs) -> np.ndarray:

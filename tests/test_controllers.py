@@ -94,3 +94,7 @@ def test_sb3_model_as_controller():
                 seed=0, n_steps=64, batch_size=32, device="cpu")
     with pytest.raises(ValueError, match="observes shape"):
         run_episode(SB3Policy(wrong), env, seed=0)
+    short = PPO("MlpPolicy", gym.make("assm_gym/ShortArm-Random-v0"), seed=0, n_steps=64,
+                batch_size=32, device="cpu")     # the arms observe alike, act with 6 and 8 inputs
+    with pytest.raises(ValueError, match="acts with shape"):
+        run_episode(SB3Policy(short), "assm_gym/LongArm-Random-v0", seed=0)

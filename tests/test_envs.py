@@ -131,6 +131,60 @@ def test_reset_task_option_sets_the_episode_task():
     assert env.unwrapped.task is env.unwrapped.task_template
 
 
+def test_random_task_by_name_draws_per_seed_and_a_task_object_runs_as_given():
+    env = gym.make("assm_gym/DoublePendulum-Track-v0")
+    a, _ = env.reset(seed=0, options={"task": "pendulum_random"})
+    b, _ = env.reset(seed=1, options={"task": "pendulum_random"})
+    c, _ = env.reset(seed=0, options={"task": "pendulum_random"})
+    assert not np.array_equal(a, b) and np.array_equal(a, c)
+    from assm_gym.tasks import make_task
+    task = make_task("pendulum_random")
+    env.reset(seed=1, options={"task": task})
+    assert env.unwrapped.task is task
+
+
+@pytest.mark.parametrize("env_id", ["assm_gym/DoublePendulum-Track-v0", "assm_gym/ShortArm-Random-v0",
+                                    "assm_gym/LongArm-Random-v0", "assm_gym/Trunk-Figure8-v0"])
+def test_a_copied_or_pickled_env_steps_as_the_original(env_id):
+    import copy
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=0)
+    actions = _actions(env, 8)
+    for a in actions[:3]:
+        env.step(a)
+    twins = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    for a in actions[3:]:
+        obs = env.step(a)[0]
+        for twin in twins:
+            np.testing.assert_array_equal(twin.step(a)[0], obs)
+
+
+def test_unwrapped_env_before_reset_says_so_and_does_not_move():
+    from assm_gym.envs.tracking import TrackingEnv
+    env = TrackingEnv("double_pendulum", "pendulum_track", render_mode="rgb_array")
+    state = env.robot.state
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(np.zeros(2))
+    with pytest.raises(gym.error.ResetNeeded):
+        env.render()
+    np.testing.assert_array_equal(env.robot.state, state)
+    assert env.tube_radius == env.task.tube_radius
+
+
+def test_preview_offsets_must_be_whole_steps():
+    with pytest.raises(ValueError, match="whole control steps"):
+        gym.make("assm_gym/DoublePendulum-Track-v0", preview=(1.5,))
+    assert gym.make("assm_gym/DoublePendulum-Track-v0", preview=(2.0,)).unwrapped.preview == (2,)
+
+
+def test_info_physical_follows_set_physical_and_the_constructor_checks_damping():
+    env = gym.make("assm_gym/DoublePendulum-Track-v0")
+    env.unwrapped.robot.set_physical(m1=2.0)
+    assert env.reset(seed=0)[1]["physical"]["m1"] == 2.0
+    with pytest.raises(ValueError, match="damping.*valid range"):
+        gym.make("assm_gym/DoublePendulum-Track-v0", robot_kwargs={"damping": 50.0})
+
+
 def test_episode_truncates_at_task_duration():
     from assm_gym.tasks import PerlinBox
     env = gym.make("assm_gym/DoublePendulum-Track-v0")

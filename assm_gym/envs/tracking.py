@@ -83,9 +83,9 @@ class TrackingEnv(gym.Env):
         self._physical = self.robot.physical
         self.task = self.task_template
         self.feedback_noise = float(feedback_noise)
+        if any(not float(k).is_integer() or k < 1 for k in preview):
+            raise ValueError(f"preview offsets must be whole control steps >= 1, got {preview}")
         self.preview = tuple(int(k) for k in preview)
-        if any(k < 1 for k in self.preview):
-            raise ValueError(f"preview offsets must be >= 1 control step, got {preview}")
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.robot.dt))}
         r, w = self.robot, self.robot.n_w
@@ -96,6 +96,8 @@ class TrackingEnv(gym.Env):
         self._renderer = None
         self._k = 0
         self._tips: list[np.ndarray] = []
+        self._obs = None                # None until the first reset
+        self._tube_radius = self.task.tube_radius + self.feedback_noise
 
     # -- facts a controller may read ------------------------------------------------
     @property
@@ -125,12 +127,13 @@ class TrackingEnv(gym.Env):
             task = make_task(task)
         if not isinstance(task, Task):
             raise TypeError(f"options['task'] must be a Task or a task name, got {type(task).__name__}")
-        if task.randomized and "task" not in options:
+        if task.randomized and not isinstance(options.get("task"), Task):
+            # the id's task or one named: a new track per seed; a Task object runs as given
             task = task.with_seed(int(self.np_random.integers(2 ** 31)))
         task.check_robot(self.robot)
         if self.randomizer:
             self.robot.set_physical(self.randomizer.draw(self._next_robot_seed(seed, options)))
-            self._physical = self.robot.physical
+        self._physical = self.robot.physical      # drawn, or as set (robot.set_physical)
         self.task = task
         # the scored workspace axes (a planar track ignores z in its tube and reward)
         self._axes = slice(None) if task.scored_axes is None else list(task.scored_axes)
@@ -144,6 +147,8 @@ class TrackingEnv(gym.Env):
         return self._obs.copy(), self._info(self._tips[0], None, 0, diverged=False)
 
     def step(self, action):
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
         a = np.asarray(action, dtype=float)
         if a.shape != (self.robot.n_u,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be {self.robot.n_u} finite values in "
@@ -168,6 +173,8 @@ class TrackingEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
+        if self._obs is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
         if self._renderer is None:
             from .render import Renderer  # matplotlib loads only when frames are asked for
             self._renderer = Renderer(self.robot.n_w, self.robot.units)

@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from .base import Robot, SimulationDiverged
-from .params import Parameter
+from .params import Parameter, check_physical
 
 # the physical parameters: nominal value, unit, valid range (docs/robots.md)
 PARAMETERS = (
@@ -72,10 +72,12 @@ class DoublePendulum(Robot):
     def __init__(self, damping: float = 1.0, dt: float = 0.01, substeps: int = 5,
                  torque_limit: float = 10.0, physical: dict | None = None) -> None:
         super().__init__()
-        if damping < 0 or dt <= 0 or substeps < 1 or torque_limit <= 0:
-            raise ValueError("damping >= 0, dt > 0, substeps >= 1, torque_limit > 0")
+        if dt <= 0 or substeps < 1 or torque_limit <= 0:
+            raise ValueError("dt > 0, substeps >= 1, torque_limit > 0")
         self._physical = {p.name: p.nominal for p in PARAMETERS}
-        self._physical["damping"] = float(damping)
+        # damping= is the physical parameter's other name: the same valid range
+        self._physical["damping"] = check_physical("double_pendulum", self.physical_parameters(),
+                                                   {"damping": damping})["damping"]
         self._apply_physical({})
         self.set_physical(physical or {})
         self.dt = float(dt)

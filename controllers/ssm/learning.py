@@ -42,9 +42,10 @@ LEARN_PRESETS: dict[str, dict] = {
     # GuSTO reject 45-95 SCP steps per training episode and the aSSM MPC lose to its zeroth
     # order; with n_r = 1 none (benchmarks/model_vs_koopman.py; test NMTE 0.54% against 0.32%)
     # the arms' B_i from their measured static gains (control="static"): on the training
-    # seeds 101-105 of the *-Random-v0 tasks at the tuned rows, the aSSM MPC's median ISE
-    # 0.68x (short arm) and 0.41x (long arm) of the calibrated B's (docs/mpc.md); the
-    # trunk keeps its calibrated B (the static one: 9.4x on its training seeds)
+    # seeds 101-105 of the *-Random-v0 tasks, each model at its tuned row, the aSSM MPC's
+    # median ISE 0.55x (short arm) and 0.57x (long arm) of the calibrated B's
+    # (benchmarks/static_gain_control.py, docs/mpc.md); the trunk keeps its calibrated B
+    # (the static one: 9.45x on its training seeds)
     "short_arm": dict(dim=4, n_w=2, n_r=1, n_copies=5, t_trunc=0.2, grid="tip", control="static"),
     # the long arm is slow (0.22 Hz): delays tau = 5 dt = 0.1 s so the delay vector spans
     # 0.4 s; a linear R (test NMTE 1.47% against 4.01% with n_r = 2, 30 s prediction 16-18%

@@ -207,6 +207,12 @@ class Trunk(Robot):
         if physical:
             self.set_physical(physical)
 
+    def __setstate__(self, state: dict) -> None:
+        # copy and pickle store _ab_flat as an array of its own: the kernels write the
+        # band into it and the solve reads _ab, so a copy must get the view back
+        self.__dict__.update(state)
+        self._ab_flat = self._ab.reshape(-1, order="F")
+
     # -- physical parameters ----------------------------------------------------------
     def _rho(self, mass: float) -> float:
         """The density [kg/m^3] of a trunk of ``mass`` [kg] on this mesh's volume."""
