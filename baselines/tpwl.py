@@ -91,6 +91,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
+from controllers.cli import at_least, positive
 from controllers.ssm import SSMFileError
 from controllers.ssm.fileio import atomic_write_npz, read_npz, to_jsonable
 from controllers.ssm.signals import latin_hypercube
@@ -572,18 +573,18 @@ def main(argv=None) -> int:
                     help="model file, relative to the current folder, untracked: the shipped "
                          "one, baselines/models/trunk_tpwl.npz, is replaced only by naming it "
                          "here")
-    ap.add_argument("--runs", type=int, default=DEFAULTS["n_runs"], help="training runs")
-    ap.add_argument("--t-run", type=float, default=DEFAULTS["t_run"], help="run length [s]")
-    ap.add_argument("--u-max", type=float, default=DEFAULTS["u_max"], help="input bound [mN]")
-    ap.add_argument("--knot-dt", type=float, default=DEFAULTS["knot_dt"],
+    ap.add_argument("--runs", type=at_least(1), default=DEFAULTS["n_runs"], help="training runs")
+    ap.add_argument("--t-run", type=positive, default=DEFAULTS["t_run"], help="run length [s]")
+    ap.add_argument("--u-max", type=positive, default=DEFAULTS["u_max"], help="input bound [mN]")
+    ap.add_argument("--knot-dt", type=positive, default=DEFAULTS["knot_dt"],
                     help="knot spacing of the input sequences [s]")
-    ap.add_argument("--modes", type=int, default=DEFAULTS["n_modes"],
+    ap.add_argument("--modes", type=at_least(1), default=DEFAULTS["n_modes"],
                     help="POD modes; the reduced state has 2 x modes dimensions")
-    ap.add_argument("--threshold", type=float, default=DEFAULTS["threshold"],
+    ap.add_argument("--threshold", type=positive, default=DEFAULTS["threshold"],
                     help="relative roll-out error that adds a point")
-    ap.add_argument("--floor-share", type=float, default=DEFAULTS["floor_share"],
+    ap.add_argument("--floor-share", type=positive, default=DEFAULTS["floor_share"],
                     help="error denominator floor, share of the largest training norm")
-    ap.add_argument("--max-refine", type=int, default=DEFAULTS["max_refine"],
+    ap.add_argument("--max-refine", type=at_least(0), default=DEFAULTS["max_refine"],
                     help="refinement passes by the one-step error; 0 keeps the roll-out rule only")
     ap.add_argument("--seed", type=int, default=DEFAULTS["seed"], help="seed of the training runs")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress bar")

@@ -60,7 +60,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="episode seeds, >= 0 (default: the mode's; neither mode: 0)")
     p.add_argument("--noise", nargs="+", choices=NOISE_LEVELS, default=list(NOISE_LEVELS),
                    help="feedback-noise levels (default: both)")
-    p.add_argument("--draws", type=int, default=MISMATCH_DRAWS, metavar="K",
+    p.add_argument("--draws", type=int, default=None, metavar="K",
                    help="robots drawn per track and seed in the mismatch condition (--full, "
                         f"--mismatch; default: {MISMATCH_DRAWS})")
     p.add_argument("--no-mismatch", action="store_true",
@@ -261,6 +261,10 @@ def _arguments(argv, extra=None):
         parser.error(f"seeds must be >= 0, got {args.seeds}")
     if args.n_jobs == 0 or args.n_jobs < -1:
         parser.error(f"--n-jobs must be >= 1 (or -1 for all cores), got {args.n_jobs}")
+    if args.draws is not None and (not (args.full or args.mismatch) or args.no_mismatch):
+        parser.error("--draws is for the mismatch condition (--mismatch, or --full without "
+                     "--no-mismatch)")
+    args.draws = MISMATCH_DRAWS if args.draws is None else args.draws
     if args.draws < 1:
         parser.error(f"--draws must be >= 1, got {args.draws}")
     if args.no_mismatch and not args.full:

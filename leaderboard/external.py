@@ -426,6 +426,8 @@ def import_entry(spec: str, cwd: Path | None = None, kind: str = "entry") -> Ent
     if is_file:
         files = [Path(file)] + [f for f in importable_files(Path(file).parent) if f != Path(file)]
     else:
+        if str(cwd) not in sys.path:      # as the import will have it (ImportedFactory.path)
+            sys.path.insert(0, str(cwd))
         try:
             found = importlib.util.find_spec(module.split(".")[0]) and \
                 importlib.util.find_spec(module)
@@ -477,8 +479,25 @@ def entry_from(obj, name: str | None = None, where: str | None = None) -> Entry:
     name = name or _default_name(obj, module or qual, qual)
     factory = ObjectFactory(obj, name)
     robots, privileged, _ = _probe(factory, obj)
-    source = source_digest([], (src, module, qual, name, where or ""))
+    source = source_digest(_object_files(obj, module), (src, module, qual, name, where or ""))
     return _entry(name, factory, where, robots, privileged, source, f"{module}:{qual}", "python")
+
+
+def _object_files(obj, module: str) -> list[Path]:
+    """The files whose code an object can use, hashed as an imported entry's are: its
+    module's package, or its file with the modules beside it (a script's module-level
+    constants and helpers, not only the class body)."""
+    try:
+        origin = inspect.getsourcefile(obj)
+    except TypeError:
+        origin = None
+    if not origin or not Path(origin).is_file():
+        return []
+    origin = Path(origin)
+    files = _package_files(origin, module) if module and module != "__main__" else [origin]
+    if len(files) == 1:
+        files += [f for f in importable_files(origin.parent) if f != origin]
+    return files
 
 
 # -- entry points ---------------------------------------------------------------------------------

@@ -25,6 +25,8 @@ import numpy as np
 
 from assm_gym.envs.registry import ENVS
 
+from .reports import SOURCE, THIS_RUN, UNITS
+
 PREFIX = "mismatch-"
 #: robot -> the default ranges (relative half-widths) of the mismatch condition; chosen as
 #: documented in docs/mismatch.md on the training seeds of *-Random-v0
@@ -35,7 +37,7 @@ RANGES: dict[str, dict[str, float]] = {
     "short_arm": {"E": 0.2, "rho": 0.1, "damping": 0.3},
     "long_arm": {"E": 0.2, "rho": 0.1, "damping": 0.3},
 }
-#: drawn robots per seed and track (docs/mismatch.md: 3 x 72 entry-track pairs = 216
+#: drawn robots per seed and track (docs/mismatch.md: 3 x 73 entry-track pairs = 219
 #: episodes, about 10 min more of the full reference on 2 cores)
 DRAWS = 3
 
@@ -104,6 +106,7 @@ def cells(rows) -> list[dict]:
         ratios = [r["ise"] / n["ise"] for r, n in zip(rs, nom)
                   if r["status"] == "ok" and n is not None and n["ise"] > 0]
         out.append({"env_id": env_id, "controller": name, "family": rs[0]["family"],
+                    **({SOURCE: rs[0][SOURCE]} if SOURCE in rs[0] else {}),
                     "privileged": rs[0]["privileged"], "n_draws": len(rs), "n_ok": len(ok),
                     "nominal_ise": _q([n["ise"] for n in nom if n is not None])[0],
                     "ise": _q([r["ise"] for r in ok]), "ratio": _q(ratios),
@@ -115,8 +118,9 @@ def cells(rows) -> list[dict]:
 
 
 def family_growth(cs) -> dict[str, dict[str, tuple]]:
-    """robot -> family -> (median, q25, q75) of every draw's ratio over the robot's tracks
-    (each cell's median counts once per track: the medians of its cells)."""
+    """robot -> family -> (median, q25, q75) of the family's cells' median ratios over the
+    robot's tracks: each entry on each track counts once (on a robot with one track, the
+    spread is over the family's entries)."""
     out: dict[str, dict[str, list]] = {}
     for c in cs:
         if math.isfinite(c["ratio"][0]):
@@ -145,7 +149,7 @@ def markdown(cs, units: dict[str, str], figures: dict[str, str]) -> str:
     """The ``## Mismatch`` section of leaderboard.md (empty without mismatch cells)."""
     if not cs:
         return ""
-    from .reports import UNITS
+    mixed = any(SOURCE in c for c in cs)      # reference rows merged beside this run's
     out = ["## Mismatch", "",
            "Every entry with its models learned on the nominal robot, on drawn robots: per "
            "track K robots drawn uniformly from the robot's default ranges (relative "
@@ -160,12 +164,13 @@ def markdown(cs, units: dict[str, str], figures: dict[str, str]) -> str:
         robot = robot_of(env_id)
         out += [f"### {env_id.split('/')[-1]} ({_ranges_text(robot)}; "
                 f"{max(c['n_draws'] for c in rows)} draws)", "",
-                f"| # | controller | nominal ISE [{u}] | ISE under mismatch [{u}] | "
-                "ratio to nominal | family | privileged | ok |",
-                "|---|---|---|---|---|---|---|---|"]
+                f"| # | controller | " + ("row | " if mixed else "") + f"nominal ISE [{u}] | "
+                f"ISE under mismatch [{u}] | ratio to nominal | family | privileged | ok |",
+                "|---|---|" + ("---|" if mixed else "") + "---|---|---|---|---|---|"]
         for rank, c in enumerate(rows, 1):
             out.append("| " + " | ".join([
-                str(rank) if c["n_ok"] else "-", f"`{c['controller']}`", _num(c["nominal_ise"]),
+                str(rank) if c["n_ok"] else "-", f"`{c['controller']}`"]
+                + ([c.get(SOURCE, THIS_RUN)] if mixed else []) + [_num(c["nominal_ise"]),
                 _spread(c["ise"], c["n_ok"]), _spread(c["ratio"], c["n_ok"]), c["family"],
                 "yes" if c["privileged"] else "no", f"{c['n_ok']}/{c['n_draws']}"]) + " |")
         failed = [f"- `{c['controller']}` failed: {c['errors']}" for c in rows if c["errors"]]
@@ -176,8 +181,9 @@ def markdown(cs, units: dict[str, str], figures: dict[str, str]) -> str:
     if growth:
         fams = list(dict.fromkeys(f for g in growth.values() for f in g))
         out += ["### Growth of the ISE under mismatch per robot and family", "",
-                "Median [interquartile range] over the robot's tracks of each entry's median "
-                "ratio of mismatched to nominal ISE.", "",
+                "Median [interquartile range] of each entry's median ratio of mismatched to "
+                "nominal ISE, over the robot's tracks and the family's entries (each entry on "
+                "each track once).", "",
                 "| robot | " + " | ".join(fams) + " |", "|---|" + "---|" * len(fams)]
         for robot, g in growth.items():
             out.append(f"| {robot} | " + " | ".join(
@@ -227,10 +233,13 @@ def outputs(rows, units: dict[str, str], palette: dict[str, str]) -> tuple[dict[
         files[path] = figure(env_id, [c for c in cs if c["env_id"] == env_id], palette,
                              units.get(env_id, ""))
         links[env_id] = path
-    lines = ["env_id,controller,family,privileged,n_draws,n_ok,nominal_ise,ise_median,ise_q25,"
-             "ise_q75,ratio_median,ratio_q25,ratio_q75"]
+    mixed = any(SOURCE in c for c in cs)
+    lines = ["env_id,controller," + ("source," if mixed else "") + "family,privileged,n_draws,"
+             "n_ok,nominal_ise,ise_median,ise_q25,ise_q75,ratio_median,ratio_q25,ratio_q75"]
     for c in cs:
-        lines.append(",".join([c["env_id"], c["controller"], c["family"], str(c["privileged"]),
+        lines.append(",".join([c["env_id"], c["controller"]]
+                              + ([c.get(SOURCE, THIS_RUN)] if mixed else [])
+                              + [c["family"], str(c["privileged"]),
                                str(c["n_draws"]), str(c["n_ok"]), repr(float(c["nominal_ise"])),
                                *(repr(float(v)) for v in c["ise"]),
                                *(repr(float(v)) for v in c["ratio"])]))

@@ -7,6 +7,7 @@ import csv
 import json
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -128,6 +129,52 @@ def test_a_changed_gain_reruns_and_an_unchanged_entry_is_served(tmp_path, counte
     counted.clear()
     assert cli.main(argv + ["--controllers", "zero-input", "--rerun-reference"]) == 0
     assert [j.entry.name for j in counted] == ["zero-input"]
+
+
+def test_a_module_entry_on_the_current_folder_reruns_after_an_edit(tmp_path, counted, monkeypatch):
+    monkeypatch.chdir(tmp_path)                  # pkg.module:attr, importable from the current folder
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".")])
+    src = tmp_path / "my_mod_p.py"
+    argv = ["--entry", "my_mod_p:P"] + SHORT + _io(tmp_path)
+
+    def fresh_process_run():          # a console script's sys.path: no current folder on it
+        while str(tmp_path) in sys.path:
+            sys.path.remove(str(tmp_path))
+        sys.modules.pop("my_mod_p", None)
+        return cli.main(argv)
+
+    src.write_text(P_MODULE.format(cls="P", name="my-mod-p", gain=5.0))
+    assert fresh_process_run() == 0 and len(counted) == 1
+    first = float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"])
+    src.write_text(P_MODULE.format(cls="P", name="my-mod-p", gain=12.5))
+    counted.clear()
+    assert fresh_process_run() == 0 and len(counted) == 1
+    assert float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"]) != first
+
+
+def test_the_python_api_hashes_the_module_a_class_comes_from(tmp_path, counted):
+    import importlib.util
+
+    from leaderboard import evaluate
+    src = tmp_path / "api_script.py"
+    body = P_MODULE.format(cls="NB", name="api-nb", gain="KP").replace(
+        "class NB", "KP = {kp}\n\nclass NB")
+
+    def run(kp):
+        src.write_text(body.format(kp=kp))
+        spec = importlib.util.spec_from_file_location("api_script", src)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["api_script"] = mod             # as a script's __main__ is
+        spec.loader.exec_module(mod)
+        counted.clear()
+        board = evaluate(mod.NB, envs=["DoublePendulum-Track-v0"], max_steps=40, noise=["none"],
+                         out=tmp_path / "out", cache=tmp_path / "cache")
+        return len(counted), board.episodes[0]["ise"]
+
+    n, first = run(80.0)
+    assert n == 1 and run(80.0) == (0, first)       # unchanged: served
+    n, second = run(20.0)                            # a module-level constant the class reads
+    assert n == 1 and second != first
 
 
 BAD_FILE = '''

@@ -96,6 +96,23 @@ def test_cells_take_the_ratio_episode_by_episode():
     assert mismatch.family_growth([c]) == {"double_pendulum": {"aSSM": (1.5, 1.5, 1.5)}}
 
 
+def test_merged_reference_rows_are_marked_in_the_mismatch_table_and_csv():
+    def row(name, noise, ise, source):
+        return {"controller": name, "family": "aSSM", "privileged": False, "env_id": ENV,
+                "seed": 0, "noise": noise, "max_steps": "", "status": "ok", "ise": ise,
+                "error": "", "source": source}
+    rows = [row(n, noise, ise, src) for n, src in (("ref", "reference"), ("mine", "this run"))
+            for noise, ise in (("none", 1.0), ("mismatch-0", 2.0))]
+    files, md = mismatch.outputs(rows, {ENV: "rad"}, {"ref": "#000000", "mine": "#ff0000"})
+    assert "| # | controller | row | nominal ISE" in md
+    assert "| `ref` | reference |" in md and "| `mine` | this run |" in md
+    table = list(csv.DictReader(files["mismatch.csv"].decode().splitlines()))
+    assert {r["controller"]: r["source"] for r in table} == {"ref": "reference", "mine": "this run"}
+    _, plain = mismatch.outputs([{k: v for k, v in r.items() if k != "source"} for r in rows],
+                                {ENV: "rad"}, {"ref": "#000000", "mine": "#ff0000"})
+    assert "| row |" not in plain
+
+
 def test_cli_mismatch_writes_its_tables_and_figure(tmp_path):
     argv = ["--mismatch", "--envs", "DoublePendulum-Track-v0", "--controllers", "zero-input",
             "koopman-lqr", "--draws", "2", "--max-steps", "40"] + _io(tmp_path)

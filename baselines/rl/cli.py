@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.cli import at_least
+
 from .agents import AGENTS_DIR, agent_path, atomic_write
 from .envs import ROBOTS, robot_name
 from . import train as _train
@@ -88,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``assm-train`` command line; every option says its default."""
     p = argparse.ArgumentParser(prog="assm-train", description=_train.__doc__.split("\n\n")[0])
     p.add_argument("robot", help=f"one of {', '.join(sorted(ROBOTS))} (or pendulum, or an env id)")
-    p.add_argument("--steps", type=int, default=None,
+    p.add_argument("--steps", type=at_least(1), default=None,
                    help="total env steps to reach (continuing: the new total, above the "
                         f"steps done); default per robot: {_per_robot('steps')}")
     p.add_argument("--until-plateau", action="store_true",
@@ -103,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "new run in --run-dir: its policy, optimiser states and normalisation "
                         "statistics; the replay buffer is refilled first (--refill-steps); "
                         "needs --steps (default: a new run)")
-    p.add_argument("--refill-steps", type=int, default=None,
+    p.add_argument("--refill-steps", type=at_least(0), default=None,
                    help="policy steps without updates that refill the replay buffer of a run "
                         "continued without one (--from-shipped); default: the agent's "
                         f"learning_starts ({SAC_DEFAULTS['learning_starts']:,} for the shipped ones)")
@@ -118,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "--resume: the run's own, from its checkpoint)")
     p.add_argument("--algo", choices=("sac", "ppo"), default="sac",
                    help="the algorithm of a new run (default: %(default)s)")
-    p.add_argument("--n-envs", type=int, default=None,
+    p.add_argument("--n-envs", type=at_least(1), default=None,
                    help=f"envs stepped in parallel (default: {N_ENVS}; continuing: the "
                         "checkpoint's or the agent's)")
     p.add_argument("--vec-env", choices=("dummy", "subproc"), default=RUNTIME_DEFAULTS["vec_env"],
@@ -126,16 +128,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "(subproc); the same training either way (default: %(default)s; "
                         "tied with dummy in benchmarks/rl_throughput.py on a loaded 2-core "
                         "machine)")
-    p.add_argument("--torch-threads", type=int, default=RUNTIME_DEFAULTS["torch_threads"],
+    p.add_argument("--torch-threads", type=at_least(1), default=RUNTIME_DEFAULTS["torch_threads"],
                    help="torch's threads for the updates (default: %(default)s; 2 were 6-44 "
                         "times slower in benchmarks/rl_throughput.py on a loaded 2-core machine)")
     p.add_argument("--run-dir", default=None, help="the run's folder (default: runs/rl/ROBOT)")
-    p.add_argument("--eval-every", type=int, default=None,
+    p.add_argument("--eval-every", type=at_least(1), default=None,
                    help="env steps between held-out evaluations; default per robot: "
                         f"{_per_robot('eval_every')}")
-    p.add_argument("--checkpoint-every", type=int, default=20_000,
+    p.add_argument("--checkpoint-every", type=at_least(1), default=20_000,
                    help="env steps between checkpoints (default: %(default)s)")
-    p.add_argument("--eval-episodes", type=int, default=None,
+    p.add_argument("--eval-episodes", type=at_least(1), default=None,
                    help="held-out tracks per evaluation; default per robot: "
                         f"{_per_robot('eval_episodes', len(EVAL_SEEDS))}")
     p.add_argument("--ship", choices=("best", "final"), default=None,

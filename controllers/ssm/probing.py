@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli import at_least, positive
 from .data import ControlledRun, DecaySet, ProbeData
 from .fileio import to_jsonable
 from .signals import latin_hypercube, lhs_signal, lorenz_signal  # noqa: F401 (re-exported)
@@ -383,6 +384,28 @@ def _epilog() -> str:
     return "\n".join(lines)
 
 
+def _jobs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value == 0 or value < -1:
+        raise argparse.ArgumentTypeError(f"a count >= 1, or -1 for every core; got {text!r}")
+    return value
+
+
+def _delta_large(text: str):
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f'a bound > 0 (input units) or "auto", got {text!r}')
+    return value
+
+
 def _robot_name(text: str) -> str:
     from assm_gym.robots import ROBOTS
     name = {"pendulum": "double_pendulum"}.get(text.replace("-", "_"), text.replace("-", "_"))
@@ -404,8 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-o", "--out", help="output .npz (default data/<robot>_s<seed>.npz, "
                                         "relative to the current folder)")
     ap.add_argument("--seed", type=int, default=0, help="probing seed (default 0)")
-    ap.add_argument("-j", "--jobs", type=int, default=2,
-                    help="parallel episodes (joblib n_jobs; default 2)")
+    ap.add_argument("-j", "--jobs", type=_jobs, default=2,
+                    help="parallel episodes (joblib n_jobs: a count, or -1 for every core; "
+                         "default 2)")
     ap.add_argument("--backend", default=None,
                     help="joblib backend (loky, threading, ray, dask); default loky")
     ap.add_argument("--robot-kw", action="append", default=[], metavar="KEY=VALUE",
@@ -416,23 +440,24 @@ def build_parser() -> argparse.ArgumentParser:
                          "its rim included: workspace_inputs), levels (the trunk's cable "
                          "levels), pendulum_grid (a grid of static angles); default: the "
                          "robot's preset")
-    for name, typ, hlp in [("n-static", int, "number of static points incl. the origin"),
-                           ("n-decays", int, "decays per static point"),
-                           ("n-test", int, "of which test decays"),
-                           ("t-decay", float, "decay length [s]"),
-                           ("t-push", float, "push duration [s]"),
-                           ("push", float, "push amplitude, fraction of the input half-range"),
-                           ("t-ctrl", float, "controlled run length per static point [s]"),
-                           ("delta", float, "bound of the controlled deviations (input units)"),
-                           ("knot-dt", float, "knot spacing of the random deviations [s]"),
-                           ("t-large", float, "length of the large-input run [s]"),
-                           ("grid", int, "pendulum: static grid size per angle"),
+    for name, typ, hlp in [("n-static", at_least(1), "number of static points incl. the origin "
+                            "(not with the pendulum's grid: --grid)"),
+                           ("n-decays", at_least(1), "decays per static point"),
+                           ("n-test", at_least(0), "of which test decays"),
+                           ("t-decay", positive, "decay length [s]"),
+                           ("t-push", positive, "push duration [s]"),
+                           ("push", positive, "push amplitude, fraction of the input half-range"),
+                           ("t-ctrl", positive, "controlled run length per static point [s]"),
+                           ("delta", positive, "bound of the controlled deviations (input units)"),
+                           ("knot-dt", positive, "knot spacing of the random deviations [s]"),
+                           ("t-large", positive, "length of the large-input run [s]"),
+                           ("grid", at_least(1), "pendulum: static grid size per angle"),
                            ("gain-step", float, "static gains measured at each static point by "
                             "central differences of this fraction of the input half-range (0: "
                             "none)")]:
         ap.add_argument(f"--{name}", type=typ, default=None,
                         help=hlp + " (default: the robot's preset)")
-    ap.add_argument("--delta-large", default=None,
+    ap.add_argument("--delta-large", type=_delta_large, default=None,
                     help='large-input bound for B(0): a number or "auto" (default: the '
                          "robot's preset)")
     ap.add_argument("--resume", action="store_true",
@@ -449,8 +474,19 @@ def main(argv=None) -> int:
             ["static", "n-static", "n-decays", "n-test", "t-decay", "t-push", "push", "t-ctrl",
              "delta", "knot-dt", "t-large", "grid", "gain-step"]}
     if args.delta_large is not None:
-        over["delta_large"] = args.delta_large if args.delta_large == "auto" else float(args.delta_large)
+        over["delta_large"] = args.delta_large
+    scheme = args.static or preset(args.robot)["static"]
+    if scheme == "pendulum_grid" and args.n_static is not None:
+        print("assm-probe: --n-static has no effect with the pendulum_grid static points: "
+              "their number is --grid squared", file=sys.stderr)
+        return 2
     kw = dict(_kv(s) for s in args.robot_kw)
+    from assm_gym.robots import make_robot
+    try:                # the constructor's own check of its keywords, before any episode
+        make_robot(args.robot, **kw)
+    except (TypeError, ValueError) as e:
+        print(f"assm-probe: --robot-kw: {e}", file=sys.stderr)
+        return 2
     parts = Path(str(out) + ".parts") if args.resume else None
     try:
         data = probe(args.robot, seed=args.seed, n_jobs=args.jobs, backend=args.backend,
