@@ -1,5 +1,6 @@
-"""Argument types shared by the command lines (``assm-probe``, ``assm-train``): a bad value
-is refused at parsing, with what is valid, before any work starts."""
+"""Argument types shared by the command lines (``assm-probe``, ``assm-train``,
+``assm-tpwl``): a bad value is refused at parsing, with what is valid, before any work
+starts."""
 from __future__ import annotations
 
 import argparse
