@@ -17,6 +17,10 @@ Per model:
   through the MPC's own protocol (``benchmarks/model_vs_koopman.py:kstep_errors``, the row's
   horizon N = 5): the tip at r0 (k = 0, the chart and lift), the offset-corrected k = 1 and
   k = N errors [mm], beside holding the tip still and the Koopman model;
+- the best-start k = N error [mm] (the roll-out from the start state that fits the
+  recorded tips best: ``model_vs_koopman.py``'s bound no observer beats) on the fast run,
+  and with ``--best-start SEED ...`` along the shipped aSSM MPC's closed loops on those
+  training seeds (the windows of ``model_vs_koopman.py``'s criterion);
 - with ``--closed-loop SEED ...``: the aSSM MPC with the long arm's row
   (``controllers/mpc/settings.py``: its settings and its interpolation; ``--observer``
   and ``--observer-window`` change its estimate of r0, ``--Ru`` and ``--input-cost`` its
@@ -34,8 +38,10 @@ file of ``--data data/long_arm_n160.npz`` holds no static gains).
 
 Ends with ``name=value`` lines: ``<model>_test_nmte``, ``<model>_mode1_err``,
 ``<model>_mode2_err`` (relative; 1 where the model holds no such pair),
-``<model>_k5_fast_mm``, ``koopman_k5_fast_mm``, ``hold_k5_fast_mm`` and, with closed loops,
-``<model>_ise``.
+``<model>_k5_fast_mm``, ``<model>_best_fast_mm``, ``koopman_k5_fast_mm``,
+``koopman_best_fast_mm``, ``hold_k5_fast_mm``, with ``--best-start`` ``<model>_best_cl_mm``
+and ``koopman_best_cl_mm``, and with closed loops ``<model>_ise`` and ``<model>_best_own_mm`` (the best-start error
+along the model's own closed loops).
 """
 from __future__ import annotations
 
@@ -56,7 +62,7 @@ import assm_gym  # noqa: E402,F401
 from arm_modes import euler_bernoulli, modes, pulse_responses  # noqa: E402
 from assm_gym.robots import make_robot  # noqa: E402
 from baselines.koopman import load_koopman  # noqa: E402
-from controllers import run_episode  # noqa: E402
+from controllers import load_pretrained, run_episode  # noqa: E402
 from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
 from controllers.mpc import closed_loop  # noqa: E402
 from controllers.mpc.controller import OBSERVERS  # noqa: E402
@@ -89,6 +95,9 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default="data/long_arm_s0.npz", help="probing data file (default data/long_arm_s0.npz)")
     ap.add_argument("--closed-loop", type=int, nargs="*", default=[], metavar="SEED",
                     help="training seeds of LongArm-Random-v0 to run the aSSM MPC on (default none)")
+    ap.add_argument("--best-start", type=int, nargs="*", default=[], metavar="SEED",
+                    help="training seeds of LongArm-Random-v0 along whose shipped aSSM MPC "
+                         "episodes each model's best-start error is measured (default none)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
     ap.add_argument("--spectral-chart", choices=("modal", "orthogonal"), default="modal",
                     help="an experiment on the spectral models' chart: 'modal' (the package's, "
@@ -96,6 +105,9 @@ def main(argv=None) -> int:
                          "projection onto their right eigenvectors' span; default modal)")
     ap.add_argument("--forcing", choices=("taylor", "interpolated"), default=None,
                     help="the aSSM's static-input forcing (default: the preset's, taylor)")
+    ap.add_argument("--alignment", choices=("global", "procrustes"), default=None,
+                    help="the static points' charts: the origin's at every point (global, the "
+                         "preset's) or each point's own, rotated onto the origin's (procrustes)")
     ap.add_argument("--control", choices=("calibrated", "static"), default=None,
                     help="the static points' input matrices (default: the preset's, static)")
     ap.add_argument("--Ru", type=float, default=None, help="the closed loop's Ru (default: the row's)")
@@ -106,7 +118,7 @@ def main(argv=None) -> int:
     ap.add_argument("--observer-window", type=int, default=None,
                     help="steps of the moving-horizon observer's window (default: the row's)")
     args = ap.parse_args(argv)
-    if set(args.closed_loop) & set(range(200, 210)):
+    if set(args.closed_loop + args.best_start) & set(range(200, 210)):
         ap.error("seeds 200-209 are the test set")
     if not Path(args.data).is_file():
         ap.error(f"{args.data} not found; probe it first: python -m controllers.ssm.probe long_arm "
@@ -129,9 +141,13 @@ def main(argv=None) -> int:
             lam, Phi, _, amp = modal(Ys, dt, rank)
             return lam, Phi, Phi, amp
         tangent.dmd = dmd_orthogonal
-    extra = {k: v for k, v in (("forcing", args.forcing), ("control", args.control)) if v}
+    extra = {k: v for k, v in (("forcing", args.forcing), ("control", args.control),
+                                ("alignment", args.alignment)) if v}
     N = int(row.settings.cost.horizon)
     heads = []
+
+    shipped = [run_episode(ASSMMPC(load_pretrained(row.recipe, "adiabatic", row.interpolation),
+                               row.settings), ENV, seed=s) for s in args.best_start]
 
     def kstep(pm, tag):
         out = {}
@@ -140,7 +156,13 @@ def main(argv=None) -> int:
             out[name] = e
             print(f"  {name} inputs ({tag}): tip at r0 {1e3 * e['raw'][0]:7.2f} mm | corrected k=1 "
                   f"{1e3 * e['corrected'][1]:7.3f} k={N} {1e3 * e['corrected'][N]:7.2f} mm | hold k={N} "
-                  f"{1e3 * e['hold'][N]:6.2f} mm")
+                  f"{1e3 * e['hold'][N]:6.2f} mm | best start k={N} {1e3 * e['best'][N]:7.3f} mm")
+        if shipped:
+            best = np.mean([kstep_errors(pm, r.observed, r.inputs, robot.dt, N)["best"][N]
+                            for r in shipped])
+            out["closed_loop_best"] = best
+            print(f"  along the shipped aSSM MPC's closed loops (seeds {args.best_start}): "
+                  f"best start k={N} {1e3 * best:7.3f} mm")
         return out
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -159,19 +181,27 @@ def main(argv=None) -> int:
             e = kstep(SSMPlanningModel(model), name)
             heads += [f"{name}_test_nmte={np.nanmean(nm):.4g}", f"{name}_mode1_err={errs[0]:.3g}",
                       f"{name}_mode2_err={errs[1]:.3g}",
-                      f"{name}_k5_fast_mm={1e3 * e['fast']['corrected'][N]:.4g}"]
+                      f"{name}_k5_fast_mm={1e3 * e['fast']['corrected'][N]:.4g}",
+                      f"{name}_best_fast_mm={1e3 * e['fast']['best'][N]:.4g}"]
+            if shipped:
+                heads.append(f"{name}_best_cl_mm={1e3 * e['closed_loop_best']:.4g}")
             if args.closed_loop:
                 path = Path(tmp) / f"{name}.npz"
                 model.save(path)
-                ise = []
+                ise, own = [], []
                 for seed in args.closed_loop:
                     r = run_episode(ASSMMPC(load_model(path), settings), ENV, seed=seed)
                     ise.append(np.inf if r.diverged else r.metrics["ise"])
-                print(f"  closed loop (seeds {args.closed_loop}): ISE " + " ".join(f"{x:.4g}" for x in ise))
-                heads.append(f"{name}_ise={np.median(ise):.4g}")
+                    own.append(kstep_errors(SSMPlanningModel(model), r.observed, r.inputs,
+                                            robot.dt, N)["best"][N])
+                print(f"  closed loop (seeds {args.closed_loop}): ISE " + " ".join(f"{x:.4g}" for x in ise)
+                      + f"; best start k={N} along them {1e3 * np.mean(own):.3f} mm")
+                heads += [f"{name}_ise={np.median(ise):.4g}", f"{name}_best_own_mm={1e3 * np.mean(own):.4g}"]
     print("== koopman (the shipped model)")
     e = kstep(load_koopman("long_arm"), "koopman")
     heads += [f"koopman_k5_fast_mm={1e3 * e['fast']['corrected'][N]:.4g}",
+              f"koopman_best_fast_mm={1e3 * e['fast']['best'][N]:.4g}",
+              *([f"koopman_best_cl_mm={1e3 * e['closed_loop_best']:.4g}"] if shipped else []),
               f"hold_k5_fast_mm={1e3 * e['fast']['hold'][N]:.4g}"]
     for h in heads:
         print(h)
