@@ -13,7 +13,7 @@ import io
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import cli, external
+from . import cli, external, manifest
 from .entries import Entry
 
 
@@ -125,7 +125,6 @@ def evaluate(*entries, quick: bool = False, full: bool = False, generalisation: 
     files = args.files
     verdict = (Path(args.out) / "reproduction.txt").read_text()
     episodes = _rows(files["episodes.csv"])
-    failed = [r for r in episodes if r["status"] == "failed"
-              and r.get("source", "this run") == "this run"]
+    failed = [r for r in episodes if r["status"] == "failed" and manifest.ran_now(r)]
     return Board(Path(args.out), episodes, _rows(files["leaderboard.csv"]),
                  files["leaderboard.md"].decode(), verdict, failed)

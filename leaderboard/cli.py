@@ -434,8 +434,7 @@ def main(argv=None, extra=None) -> int:
                          "`make leaderboard` or --rerun-reference caches them)"]
         records = records + merged
     files = build_outputs(records, _header(args, jobs, notes, argv, merged_from))
-    rows = [r for r in reference.read_rows(files["episodes.csv"])
-            if r.get(manifest.SOURCE, manifest.THIS_RUN) == manifest.THIS_RUN]
+    rows = [r for r in reference.read_rows(files["episodes.csv"]) if manifest.ran_now(r)]
     verdict = reference.compare(rows, folder, args.rtol, code_version())
     files["manifest.json"] = manifest.build(args, jobs, argv, folder)
     written = write_folder(args.out, {**files, "reproduction.txt": (verdict.text + "\n").encode()})
@@ -466,7 +465,7 @@ def _report_failures(records) -> int:
         row = r["row"]
         if row["status"] == "ok":
             continue
-        if row["status"] == "failed" and row.get(manifest.SOURCE, manifest.THIS_RUN) == manifest.THIS_RUN:
+        if row["status"] == "failed" and manifest.ran_now(row):
             failed += 1
         where = f"{row['env_id'].split('/')[-1]} seed {row['seed']} noise {row['noise']}"
         groups.setdefault((row["controller"], row["status"], row["error"]), []).append(where)

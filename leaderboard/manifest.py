@@ -20,7 +20,8 @@ from . import reference
 from .cache import ROOT, _all_models, code_version, model_version
 from .reports import REFERENCE_ROW, SOURCE, THIS_RUN
 
-__all__ = ["SOURCE", "THIS_RUN", "REFERENCE_ROW", "reference_records", "merged_note", "build"]
+__all__ = ["SOURCE", "THIS_RUN", "REFERENCE_ROW", "ran_now", "reference_records", "merged_note",
+           "build"]
 
 # columns of episodes.csv that stay strings when read back
 _TEXT = {"controller", "family", "env_id", "noise", "status", "error", "training_budget",
@@ -93,6 +94,11 @@ def _reference_manifest(folder: Path) -> dict | None:
         return json.loads(p.read_text()) if p.is_file() else None
     except (OSError, json.JSONDecodeError):
         return None
+
+
+def ran_now(row: dict) -> bool:
+    """Whether an episode row ran in this run (not merged from the reference)."""
+    return row.get(SOURCE, THIS_RUN) == THIS_RUN
 
 
 def merged_note(folder: Path, names) -> str:
