@@ -20,7 +20,7 @@ import numpy as np
 
 from .data import load_dataset
 from .fileio import SSMFileError
-from .fitting import StaticSettings, fit_static
+from .fitting import CONTROLS, StaticSettings, fit_static
 from .models import VARIANTS, make_model
 
 # Per-robot learning defaults (docs/methods.md, "Learning"): d, n_w, n_r, delay copies p, truncation, grid.
@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--qpr-grid", choices=["tip", "reduced"], help="grid for QPR models only")
     ap.add_argument("--forcing", choices=["taylor", "interpolated"], help="static forcing "
                     "between static points: Taylor-corrected (default) or u_s interpolated")
-    ap.add_argument("--control", choices=["calibrated", "static"], help="each static point's "
+    ap.add_argument("--control", choices=CONTROLS, help="each static point's "
                     "control matrix: least squares on its controlled run (calibrated, default) or "
                     "from its measured static gain (static; the data needs assm-probe --gain-step)")
     ap.add_argument("--variants", default="adiabatic,first,zeroth",

@@ -398,12 +398,10 @@ def _delta_large(text: str):
     if text == "auto":
         return text
     try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f'a bound > 0 (input units) or "auto", got {text!r}')
-    return value
+        return positive(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f'a bound > 0 (input units) or "auto", got {text!r}') \
+            from None
 
 
 def _robot_name(text: str) -> str:
@@ -481,9 +479,8 @@ def main(argv=None) -> int:
               "their number is --grid squared", file=sys.stderr)
         return 2
     kw = dict(_kv(s) for s in args.robot_kw)
-    from assm_gym.robots import make_robot
-    try:                # the constructor's own check of its keywords, before any episode
-        make_robot(args.robot, **kw)
+    try:        # the constructor's own check of its keywords, before any episode (cached:
+        _get_robot((args.robot, kw))        # probe() uses this robot)
     except (TypeError, ValueError) as e:
         print(f"assm-probe: --robot-kw: {e}", file=sys.stderr)
         return 2
