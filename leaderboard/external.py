@@ -37,6 +37,7 @@ import importlib
 import importlib.util
 import inspect
 import json
+import py_compile
 import re
 import sys
 import zipfile
@@ -227,6 +228,28 @@ def _forget_modules_under(folder: Path) -> None:
         if (origin and "." not in name and not name.startswith("assm_entry_")
                 and not hasattr(mod, "__path__") and Path(origin).resolve().parent == folder):
             del sys.modules[name]
+
+
+def _checked_bytecode(files) -> None:
+    """Compile ``files`` to hash-checked bytecode (PEP 552), so that importing them runs the
+    source that was hashed into the cache key: a timestamp-checked ``__pycache__`` file is
+    taken as current when the source's mtime (whole seconds) and size are unchanged, e.g.
+    after an edit of one digit within the second of the last import. A file whose cached
+    bytecode already checks its current source is skipped; one that does not compile, or
+    whose folder cannot be written, is left to the import."""
+    for f in files:
+        if Path(f).suffix != ".py":
+            continue
+        try:
+            cached = Path(importlib.util.cache_from_source(str(f)))
+            head = cached.read_bytes()[:16] if cached.is_file() else b""
+            if (head[:4] == importlib.util.MAGIC_NUMBER and int.from_bytes(head[4:8], "little") == 3
+                    and head[8:16] == importlib.util.source_hash(Path(f).read_bytes())):
+                continue                       # hash-based, checked, and of this source
+            py_compile.compile(str(f), doraise=True,
+                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+        except (py_compile.PyCompileError, OSError, ValueError):
+            pass
 
 
 def _file_hash(path) -> str:
@@ -439,6 +462,8 @@ def import_entry(spec: str, cwd: Path | None = None, kind: str = "entry") -> Ent
         if len(files) == 1 and not version:    # a lone module beside others, not installed
             files += [f for f in importable_files(files[0].parent) if f != files[0]]
     digest = source_digest(files, (target, version))
+    if not version:           # a local module or file: its bytecode checked by content
+        _checked_bytecode(files)
     # like ``python file.py``: the file's own folder first, then the working directory
     path = tuple(dict.fromkeys(([str(Path(file).parent)] if is_file else []) + [str(cwd)]))
     factory = ImportedFactory(module, file, attr, digest, path)

@@ -152,6 +152,41 @@ def test_a_module_entry_on_the_current_folder_reruns_after_an_edit(tmp_path, cou
     assert float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"]) != first
 
 
+def test_an_edit_that_keeps_the_size_and_the_second_runs_the_new_source(tmp_path, counted,
+                                                                        monkeypatch):
+    """Python takes a timestamp-checked ``__pycache__`` file as current while the source's
+    mtime (whole seconds) and size are unchanged: a one-digit edit within the second of the
+    last import. The cache key sees the new bytes, so the run must too."""
+    import os
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", ".")])
+    src = tmp_path / "my_mod_q.py"
+    argv = ["--entry", "my_mod_q:Q"] + SHORT + _io(tmp_path)
+
+    def fresh_process_run():
+        while str(tmp_path) in sys.path:
+            sys.path.remove(str(tmp_path))
+        sys.modules.pop("my_mod_q", None)
+        return cli.main(argv)
+
+    src.write_text(P_MODULE.format(cls="Q", name="my-mod-q", gain=5.0))
+    stat = src.stat()
+    import py_compile                        # what an earlier plain import leaves behind
+    py_compile.compile(str(src), invalidation_mode=py_compile.PycInvalidationMode.TIMESTAMP)
+    assert fresh_process_run() == 0 and len(counted) == 1
+    first = float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"])
+    src.write_text(P_MODULE.format(cls="Q", name="my-mod-q", gain=7.0))
+    os.utime(src, ns=(stat.st_atime_ns, stat.st_mtime_ns))      # the same second, the same size
+    assert src.stat().st_size == stat.st_size
+    counted.clear()
+    assert fresh_process_run() == 0 and len(counted) == 1
+    second = float(_rows(tmp_path / "out" / "episodes.csv")[0]["ise"])
+    src.write_text(P_MODULE.format(cls="Q", name="my-mod-q", gain=7.0))
+    counted.clear()
+    assert fresh_process_run() == 0 and counted == []            # unchanged: served
+    assert second != first                                     # the new gain ran
+
+
 def test_the_python_api_hashes_the_module_a_class_comes_from(tmp_path, counted):
     import importlib.util
 
