@@ -29,6 +29,7 @@ import assm_gym  # noqa: E402,F401
 from assm_gym.metrics import ise  # noqa: E402
 from assm_gym.tasks import Task  # noqa: E402
 from controllers import run_episode  # noqa: E402
+from controllers.cli import workers  # noqa: E402
 from controllers.assm_mpc import pretrained_mpc  # noqa: E402
 
 ENV = "assm_gym/Trunk-Random-v0"
@@ -71,7 +72,7 @@ def main(argv=None) -> None:
     ap.add_argument("--input-cost", nargs="+", default=["table"],
                     help="input costs to compare (default: the table's)")
     ap.add_argument("--radii", type=float, nargs="+", default=[15.0, 25.0, 35.0])
-    ap.add_argument("--n-jobs", type=int, default=1)
+    ap.add_argument("--n-jobs", type=workers, default=1)
     args = ap.parse_args(argv)
     tracks = [BowlCurve(r0=r, petals=p) for r in args.radii for p in (0, 5)]
     jobs = [(v, t, c) for c in args.input_cost for t in tracks for v in ("adiabatic", "zeroth")]

@@ -35,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from assm_gym.robots import ROBOTS, make_robot  # noqa: E402
 from controllers.ssm import LocalSSM, load_dataset, nmte, probe  # noqa: E402
+from controllers.cli import workers  # noqa: E402
 from controllers.ssm.learning import learn  # noqa: E402
 from controllers.ssm.pretrained import load_pretrained  # noqa: E402
 from controllers.ssm.validate import (controlled_test_run, long_prediction,  # noqa: E402
@@ -282,7 +283,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "figures"), help="folder for PNGs")
     ap.add_argument("--quick", action="store_true", help="shorter runs (a smoke test)")
-    ap.add_argument("-j", "--jobs", type=int, default=2)
+    ap.add_argument("-j", "--jobs", type=workers, default=2)
     ap.add_argument("--skip-pendulum", action="store_true", help="only the soft robots")
     ap.add_argument("--only", default=None, help="comma list of pendulum, trunk, short_arm, "
                     "long_arm (default: all)")

@@ -43,6 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mpc_sweep import ENV, sweep_tasks  # noqa: E402
 
 from controllers import Controller, run_episode  # noqa: E402
+from controllers.cli import workers  # noqa: E402
 from controllers.assm_mpc import pretrained_mpc  # noqa: E402
 
 TOLERANCES = (1e-3, 1e-4, 1e-5, 1e-6)     # the first is the direct backend's default
@@ -131,7 +132,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", nargs="+", default=sorted(ENV))
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
-    ap.add_argument("--n-jobs", type=int, default=2)
+    ap.add_argument("--n-jobs", type=workers, default=2)
     ap.add_argument("--tracks", nargs="+", help="evaluation track ids (or 'all'): the 1e-12 "
                     "check of every MPC entry instead of the training-task tolerance table")
     args = ap.parse_args(argv)

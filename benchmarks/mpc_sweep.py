@@ -92,6 +92,7 @@ from baselines.koopman import load_koopman  # noqa: E402
 from baselines.tpwl import load_tpwl  # noqa: E402
 from controllers import load_pretrained, run_episode  # noqa: E402
 from controllers.assm_mpc import ASSMMPC  # noqa: E402
+from controllers.cli import workers  # noqa: E402
 from controllers.mpc import MPC, closed_loop  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -341,7 +342,7 @@ def main(argv=None) -> None:
     ap.add_argument("--obstacle-margin", type=float, nargs="+",
                     help="the obstacles family's margins [workspace units] (default: "
                          "OBSTACLE_GRID); widen it where a choice lies on its edge")
-    ap.add_argument("--n-jobs", type=int, default=1)
+    ap.add_argument("--n-jobs", type=workers, default=1)
     ap.add_argument("--rescore", type=Path, nargs="+", metavar="CSV",
                     help="score the episodes of earlier runs' per-episode CSVs (those in this "
                     "grid, models and seeds) instead of running them; writes --out")

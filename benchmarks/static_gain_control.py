@@ -32,6 +32,8 @@ sys.path[:0] = [str(HERE.parent)]
 import numpy as np  # noqa: E402
 from joblib import Parallel, delayed  # noqa: E402
 
+from controllers.cli import workers  # noqa: E402
+
 ENVS = {"short_arm": "assm_gym/ShortArm-Random-v0", "long_arm": "assm_gym/LongArm-Random-v0",
         "trunk": "assm_gym/Trunk-Random-v0"}
 
@@ -53,7 +55,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102, 103, 104, 105],
                     help="training seeds (default 101-105; 200-209 are the test set)")
     ap.add_argument("--data", default="data", help="folder of <robot>_s0.npz (default data/)")
-    ap.add_argument("--n-jobs", type=int, default=2)
+    ap.add_argument("--n-jobs", type=workers, default=2)
     args = ap.parse_args(argv)
     if set(args.seeds) & set(range(200, 210)):
         ap.error("seeds 200-209 are the test set")

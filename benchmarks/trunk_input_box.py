@@ -42,6 +42,8 @@ from scipy.optimize import lsq_linear  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from controllers.cli import workers  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
 U_MAX = 800.0
 RELAX_STEPS = 60      # Trunk.equilibrium's dynamic relaxation before Newton (3-7x faster)
@@ -191,7 +193,7 @@ def main(argv=None) -> None:
                     help="length of a random sequence [s] (default 5)")
     ap.add_argument("--samples", type=int, default=40, help="points per track (default 40)")
     ap.add_argument("--seed", type=int, default=0, help="draws of the inputs (default 0)")
-    ap.add_argument("--n-jobs", type=int, default=1, help="worker processes (default 1)")
+    ap.add_argument("--n-jobs", type=workers, default=1, help="worker processes (default 1)")
     ap.add_argument("--no-barrier", action="store_true",
                     help="the trunk without its volume barrier (the material before it)")
     ap.add_argument("--reuse-statics", action="store_true",

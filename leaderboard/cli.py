@@ -17,6 +17,7 @@ import gymnasium as gym
 from tqdm import tqdm
 
 import assm_gym  # noqa: F401  (registers the env ids)
+from controllers.cli import workers
 from controllers.mpc import env_family
 
 from . import backends, external, manifest, reference
@@ -70,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, metavar="N",
                    help="truncate every episode after N control steps (smoke runs; "
                         "the scores then cover the first N steps only; default: none)")
-    p.add_argument("--n-jobs", type=int, default=1,
+    p.add_argument("--n-jobs", type=workers, default=1,
                    help="parallel episodes of the local backend (joblib processes; -1: all "
                         "cores; default: 1)")
     p.add_argument("--backend", choices=backends.BACKENDS, default="local",
@@ -259,8 +260,6 @@ def _arguments(argv, extra=None):
         args.envs = _env_ids(parser, args.envs)
     if args.seeds and any(s < 0 for s in args.seeds):
         parser.error(f"seeds must be >= 0, got {args.seeds}")
-    if args.n_jobs == 0 or args.n_jobs < -1:
-        parser.error(f"--n-jobs must be >= 1 (or -1 for all cores), got {args.n_jobs}")
     if args.draws is not None and (not (args.full or args.mismatch) or args.no_mismatch):
         parser.error("--draws is for the mismatch condition (--mismatch, or --full without "
                      "--no-mismatch)")

@@ -195,7 +195,7 @@ def test_dask_backend_gives_the_same_rows(tmp_path, counted):
 @pytest.mark.parametrize("argv, message", [
     (["--envs", "DoublePendulum-Track-v0", "Nope-v0"], "unknown env id(s) ['Nope-v0']"),
     (["--controllers", "zero-input", "nope"], "unknown controller(s) ['nope']"),
-    (["--n-jobs", "0"], "--n-jobs must be >= 1"),
+    (["--n-jobs", "0"], "argument --n-jobs: a count >= 1, or -1 for every core; got '0'"),
     (["--seeds", "-1"], "seeds must be >= 0"),
     (["--max-steps", "0"], "--max-steps must be >= 1"),
     (["--backend", "dask"], "--backend dask needs --scheduler"),

@@ -47,6 +47,21 @@ def test_help_texts_show_defaults_and_robots(capsys, monkeypatch):
     assert ") (default" not in " ".join(text.split())     # one aside per option, its default
 
 
+@pytest.mark.parametrize("value", ["0", "-2", "two"])
+def test_every_worker_count_is_checked_by_one_rule(value, capsys):
+    """assm-probe -j, the shipped models' -j and assm-leaderboard --n-jobs: one type
+    (controllers.cli.workers), one message, before any work."""
+    from controllers.ssm.pretrained import __main__ as pretrained
+    from leaderboard import cli as board
+    for main, argv in ((probing.main, ["trunk", "-j", value]),
+                       (pretrained.main, ["trunk", "-j", value]),
+                       (board.main, ["--n-jobs", value])):
+        with pytest.raises(SystemExit) as exit_:
+            main(argv)
+        assert exit_.value.code == 2
+        assert f"a count >= 1, or -1 for every core; got '{value}'" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("name, robot", [("short-arm", "short_arm"), ("short_arm", "short_arm"),
                                          ("long-arm", "long_arm"), ("pendulum", "double_pendulum"),
                                          ("ShortArm-Trifolium-v0", "short_arm")])

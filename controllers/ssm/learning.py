@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli import presets_epilog
 from .data import load_dataset
 from .fileio import SSMFileError
 from .fitting import CONTROLS, StaticSettings, fit_static
@@ -83,7 +84,6 @@ def _epilog() -> str:
     """The learning settings of each preset (:data:`LEARN_PRESETS`; others: GENERIC), and
     the defaults (:class:`~controllers.ssm.models.SSMModel`'s) of those no preset sets."""
     import inspect
-    import textwrap
 
     from .models import SSMModel
     preset_keys = {k for p in [*LEARN_PRESETS.values(), GENERIC] for k in p}
@@ -91,15 +91,11 @@ def _epilog() -> str:
              if k in ("stride", "t_max", "fd_order", "ridge", "alignment", "tangent", "forcing",
                       "control")
              and k not in preset_keys - {"stride"}}
-    name = {"n_copies": "copies"}
-    lines = [textwrap.fill(
+    return presets_epilog(
         "the settings of each preset (LEARN_PRESETS; a robot without one: GENERIC); otherwise: "
         + ", ".join(f"{k.replace('_', '-')}={'none (all of each decay)' if v is None else v}"
-                    for k, v in other.items()), 86)]
-    for key, p in list(LEARN_PRESETS.items()) + [("GENERIC", GENERIC)]:
-        vals = ", ".join(f"{name.get(k, k.replace('_', '-'))}={v}" for k, v in p.items())
-        lines.append(textwrap.fill(vals, 86, initial_indent=f"  {key}: ", subsequent_indent="    "))
-    return "\n".join(lines)
+                    for k, v in other.items()),
+        {**LEARN_PRESETS, "GENERIC": GENERIC}, names={"n_copies": "copies"})
 
 
 def build_parser() -> argparse.ArgumentParser:

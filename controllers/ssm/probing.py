@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cli import at_least, positive
+from ..cli import at_least, positive, presets_epilog, workers
 from .data import ControlledRun, DecaySet, ProbeData
 from .fileio import to_jsonable
 from .signals import latin_hypercube, lhs_signal, lorenz_signal  # noqa: F401 (re-exported)
@@ -374,24 +374,8 @@ _OPTIONS = ("static", "n_static", "n_decays", "n_test", "t_decay", "t_push", "pu
 
 def _epilog() -> str:
     """The probing parameters' defaults per robot (:data:`PRESETS`; others: GENERIC)."""
-    import textwrap
-    lines = ["defaults of the probing parameters, per robot (PRESETS; another robot: GENERIC):"]
-    for name, p in list(PRESETS.items()) + [("GENERIC", GENERIC)]:
-        vals = ", ".join(f"{k.replace('_', '-')}={p[k]:g}" if isinstance(p[k], float) else
-                         f"{k.replace('_', '-')}={p[k]}" for k in _OPTIONS if k in p)
-        lines.append(textwrap.fill(vals, 86, initial_indent=f"  {name}: ",
-                                   subsequent_indent="    "))
-    return "\n".join(lines)
-
-
-def _jobs(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value == 0 or value < -1:
-        raise argparse.ArgumentTypeError(f"a count >= 1, or -1 for every core; got {text!r}")
-    return value
+    return presets_epilog("defaults of the probing parameters, per robot (PRESETS; another "
+                          "robot: GENERIC):", {**PRESETS, "GENERIC": GENERIC}, keys=_OPTIONS)
 
 
 def _delta_large(text: str):
@@ -425,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("-o", "--out", help="output .npz (default data/<robot>_s<seed>.npz, "
                                         "relative to the current folder)")
     ap.add_argument("--seed", type=int, default=0, help="probing seed (default 0)")
-    ap.add_argument("-j", "--jobs", type=_jobs, default=2,
+    ap.add_argument("-j", "--jobs", type=workers, default=2,
                     help="parallel episodes (joblib n_jobs: a count, or -1 for every core; "
                          "default 2)")
     ap.add_argument("--backend", default=None,

@@ -10,6 +10,8 @@ import importlib
 import sys
 from pathlib import Path
 
+from controllers.cli import workers
+
 from . import HERE, RECIPES
 
 
@@ -17,7 +19,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m controllers.ssm.pretrained",
                                  description="Probe a robot and learn its shipped models.")
     ap.add_argument("robot", choices=sorted(RECIPES))
-    ap.add_argument("-j", "--jobs", type=int, default=2)
+    ap.add_argument("-j", "--jobs", type=workers, default=2,
+                    help="parallel probing episodes (a count, or -1 for every core; default 2)")
     ap.add_argument("--data", default="data", help="folder for the probing data file")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--reuse", action="store_true",
