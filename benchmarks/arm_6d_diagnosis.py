@@ -1,6 +1,6 @@
 """Why the arms ship 4D and not the paper's 6D aSSM models (issue 5): the evidence.
 
-    python benchmarks/arm_6d_diagnosis.py                 # both arms, 5 s to 5 min on 1 core
+    python benchmarks/arm_6d_diagnosis.py                 # both arms, up to ~5 min on 1 core
     python benchmarks/arm_6d_diagnosis.py --only short_arm
     # the short arm sampled 4x faster (dt = 0.005 s: the axial mode resolved):
     python -m controllers.ssm.probe short_arm -o /tmp/sa_dt005.npz --seed 0 -j 1 --robot-kw dt=0.005

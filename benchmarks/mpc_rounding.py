@@ -6,7 +6,7 @@ simulator: TPWL).
     python benchmarks/mpc_rounding.py                      # every robot, ~5 min on 2 cores
     python benchmarks/mpc_rounding.py --robots short_arm
     python benchmarks/mpc_rounding.py --tracks ShortArm-Trifolium-v0 LongArm-Spiral-v0
-    python benchmarks/mpc_rounding.py --tracks all         # the seven tracks (trunk: ~1 h)
+    python benchmarks/mpc_rounding.py --tracks all         # the seven tracks, ~6 min on 2 cores
 
 "Same seed, same result, everywhere" needs a closed loop whose inputs do not hinge on the
 last bits of a float: another BLAS or CPU rounds differently. Each robot's tuned row
