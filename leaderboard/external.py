@@ -657,6 +657,8 @@ def model_entry(spec: str, cwd: Path | None = None) -> Entry:
         raise EntryError(f"--model {target}: learned on {robot!r}, not a robot of the "
                          f"leaderboard ({', '.join(ROBOTS)})")
     variant = meta.get("variant", "adiabatic")
+    if kind == "assm_model":
+        _check_static_map(path, target, robot, variant, where)
     prefix = "koopman-mpc" if kind == "koopman_model" else \
         {"adiabatic": "assm-mpc"}.get(variant, f"assm-mpc-{variant}")
     name = name or f"{prefix}-{_kebab(path.stem)}"
@@ -664,6 +666,32 @@ def model_entry(spec: str, cwd: Path | None = None) -> Entry:
     source = source_digest([path], (kind, name, where or ""))
     return _entry(name, factory, where, (robot,), False, source, str(path), "model", [path],
                   "user-learned model")
+
+
+def _check_static_map(path: Path, target: str, robot: str, variant: str, where) -> None:
+    """Refuse, before any episode, an aSSM model without a static map (gridded on reduced
+    coordinates, as ``assm-learn``'s QPR models of the trunk are) where the tuned row of its
+    variant penalises the deviation from the learned static inputs (``input_cost="target"``)."""
+    from controllers import load_model
+    from controllers.mpc import closed_loop, env_family
+
+    from .entries import RANDOM_ENVS
+    model = load_model(path)
+    if variant == "zeroth" or model.grid == "tip":
+        return
+    envs = envs_where(where, (robot,))
+    if not where:                           # the generalisation grid of --full too
+        envs += tuple(e for e in RANDOM_ENVS.values() if env_family(e)[0] == robot)
+    bad = [e for e in envs if closed_loop(*env_family(e), "tuned", model=variant)
+           .settings.cost.input_cost == "target"]
+    if bad:
+        ok = [e.split("/")[-1] for e in envs if e not in bad]
+        raise EntryError(
+            f"--model {target}: its {variant} model has no static map (grid={model.grid!r}), and "
+            f"the tuned {variant} row on {', '.join(e.split('/')[-1] for e in bad)} penalises the "
+            f"deviation from the learned static inputs (input_cost='target'); give a model "
+            f"gridded on the static tip (assm-learn's MIDW file, or --qpr-grid tip)"
+            + (f", or run this one where it can: {target}@{','.join(ok)}" if ok else ""))
 
 
 def check_names(external, builtin=ENTRIES) -> None:

@@ -105,7 +105,7 @@ your own entries (docs/leaderboard.md): --entry, --agent and --model add rows; a
   own cells; the others are kept. Each run writes manifest.json (versions, command,
   entries, model file hashes, cells).
       assm-leaderboard --quick --entry examples/my_pd.py:MyPD
-      assm-leaderboard --quick --agent ppo.zip --model mine=models/trunk_adiabatic_qpr.npz
+      assm-leaderboard --quick --agent ppo.zip --model mine=models/trunk_adiabatic_midw.npz
 """
 
 

@@ -401,6 +401,22 @@ def test_a_learned_model_file_gets_an_mpc_row(tmp_path, counted):
         external.model_entry(str(bad))
 
 
+def test_a_model_without_the_static_map_its_rows_need_is_refused_up_front():
+    """The trunk's tuned aSSM rows center the input cost on the learned static inputs
+    (input_cost='target'); a QPR file gridded on reduced coordinates has no static map.
+    It is refused before any episode, naming where it can run, and accepted there."""
+    from controllers.ssm.pretrained import pretrained_path
+    qpr = str(pretrained_path("trunk_5d", "adiabatic", "qpr"))
+    with pytest.raises(external.EntryError, match=r"no static map .*Trunk-PacmanObstacles-v0"
+                       r".*run this one where it can: .*@Trunk-Figure8-v0$"):
+        external.model_entry(qpr)
+    assert external.envs_where("Trunk-Figure8-v0", None) == ("assm_gym/Trunk-Figure8-v0",)
+    entry = external.model_entry(qpr + "@Trunk-Figure8-v0")
+    assert entry.factory("assm_gym/Trunk-Figure8-v0").model.ssm.grid == "reduced"
+    midw = str(pretrained_path("trunk_5d", "adiabatic", "midw"))
+    assert external.model_entry(midw).name == "assm-mpc-trunk-5d-adiabatic-midw"
+
+
 def test_an_installed_packages_entry_is_listed_and_runs_by_name(tmp_path, counted, monkeypatch,
                                                                 capsys):
     site = tmp_path / "site"
