@@ -47,6 +47,13 @@ def test_same_seed_same_rollout_and_observation_layout(env_id):
     assert obs.shape == env.observation_space.shape == (w * (2 + len(env.unwrapped.preview)),)
     np.testing.assert_allclose(obs[w:2 * w], info["target"], atol=1e-6)
     np.testing.assert_allclose(obs[:w], info["tip"], atol=1e-4)
+    u = env.unwrapped
+    assert u.preview == (1, 2, 5, 10, 20)                   # the documented default
+    for _ in range(2):                                      # at the reset and after a step
+        for k, off in enumerate(u.preview):                 # the target k control steps on
+            np.testing.assert_allclose(obs[(2 + k) * w:(3 + k) * w],
+                                       u.task(info["time"] + off * u.dt), atol=1e-6)
+        obs, *_, info = env.step(env.action_space.sample() * 0.0)
     env.close()
 
 

@@ -88,6 +88,8 @@ def test_the_documented_example_runs_only_its_own_episodes_beside_the_reference(
     assert "zero-input" in man["reference"]["merged"] and man["versions"]["assm-gym"]
     # the reproduction check compares this run's rows only (the merged ones would agree)
     assert "shares no episode with the reference" in (out / "reproduction.txt").read_text()
+    if before is None:          # not a git checkout: said, not passed in silence
+        pytest.skip("ran; its 'leaves git status clean' check needs a git checkout")
     assert _git_status() == before
 
 

@@ -179,6 +179,22 @@ def test_broken_controllers_are_failed_rows(tmp_path, counted, monkeypatch):
     assert sorted(j.entry.name for j in counted) == ["liar", "nan", "raises"]
 
 
+def test_worker_processes_give_the_same_rows_to_the_bit(tmp_path):
+    """``make leaderboard`` runs --n-jobs 2 (loky processes): every episode's figures equal
+    to the bit to those of one in-process run (timings aside), with the aSSM MPC among them."""
+    grid = ["--envs", "DoublePendulum-Track-v0", "DoublePendulum-Random-v0", "--controllers",
+            "zero-input", "assm-mpc", "koopman-mpc", "--seeds", "0", "1", "--max-steps", str(STEPS)]
+    runs = {}
+    for jobs in ("1", "2"):
+        assert cli.main(grid + _io(tmp_path / jobs) + ["--n-jobs", jobs]) == 0
+        runs[jobs] = _rows(tmp_path / jobs / "out" / "episodes.csv")
+    volatile = {"solve_ms_median", "solve_ms_mean", "solve_ms_p95", "wall_s"}
+    key = lambda r: (r["controller"], r["env_id"], r["seed"], r["noise"])      # noqa: E731
+    one, two = ([{k: v for k, v in r.items() if k not in volatile} for r in sorted(runs[j], key=key)]
+                for j in ("1", "2"))
+    assert len(one) == 9 and one == two     # the fixed track's seed 1 repeats seed 0: dropped
+
+
 def test_dask_backend_gives_the_same_rows(tmp_path, counted):
     distributed = pytest.importorskip("distributed")
     local = _rows(_grid(tmp_path / "local") / "episodes.csv")

@@ -14,7 +14,7 @@ import assm_gym  # noqa: F401,E402
 from baselines.rl import ROBOTS, Trainer, load_agent, make_rl_controller  # noqa: E402
 from baselines.rl.agents import AGENTS_DIR  # noqa: E402
 from baselines.rl.envs import make_training_venv  # noqa: E402
-from controllers import SB3Policy, run_episode  # noqa: E402
+from controllers import SB3Policy, ZeroInput, run_episode  # noqa: E402
 from controllers.base import EpisodeSpec  # noqa: E402
 
 SHIPPED = sorted(p.stem for p in AGENTS_DIR.glob("*.zip"))
@@ -104,7 +104,8 @@ def test_deployed_policy_sees_what_training_saw(tiny_run):
 @pytest.mark.parametrize("robot", SHIPPED)
 def test_shipped_agent_acts_on_every_track(robot):
     """Every shipped zip (a robot's agent, or another of it such as short_arm_randomized)
-    acts on every track of its card's robot."""
+    acts on every track of its card's robot, and tracks it: over the first 100 steps its
+    ISE is below half zero input's (0.002-0.08 of it when shipped)."""
     path = AGENTS_DIR / f"{robot}.zip"
     robot = json.loads(path.with_suffix(".json").read_text())["robot"]
     for track in ROBOTS[robot][1]:
@@ -115,6 +116,9 @@ def test_shipped_agent_acts_on_every_track(robot):
         actions = np.array([policy.act(o, {}) for o in observations])
         assert actions.shape == (5, spec.n_u) and np.all(np.isfinite(actions))
         assert np.all(actions >= spec.u_low) and np.all(actions <= spec.u_high)
+        kw = {"env_kwargs": {"max_episode_steps": 100}, "seed": 0}
+        ise = run_episode(make_rl_controller(track, path=path), track, **kw).metrics["ise"]
+        assert ise < 0.5 * run_episode(ZeroInput(), track, **kw).metrics["ise"], track
 
 
 @pytest.mark.parametrize("robot", SHIPPED)

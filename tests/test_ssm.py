@@ -272,9 +272,14 @@ def test_pendulum_pipeline_reaches_its_nmte_bound(pendulum_models):
     assert len(fits.test_nmte) == 9
     assert np.nanmean(fits.test_nmte) <= 5.0
     lam = fits.ssms[fits.origin].linear_spectrum()   # the slow pair of the pendulum
-    assert np.allclose(sorted(lam.imag), [-2.675, 2.675], rtol=0.02)
-    assert np.allclose(lam.real, -0.158, rtol=0.1)
     from assm_gym.robots import make_robot
+    M, C, K = make_robot("double_pendulum").linearisation()   # M q'' + C q' + K q = 0
+    n = len(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    exact = np.linalg.eigvals(A)
+    slow = exact[np.argsort(-exact.real)][:2]        # the slowest pair, -0.158 +- 2.675i
+    assert np.allclose(sorted(lam.imag), sorted(slow.imag), rtol=0.02)
+    assert np.allclose(lam.real, slow.real, rtol=0.1)
     res = pendulum_adiabatic_test(models, make_robot("double_pendulum"), deltas=(0.0, 1.2),
                                   eps=0.02)
     for r in res.values():

@@ -154,6 +154,63 @@ def test_tasks_for_other_robots_or_units_are_refused():
     env = gym.make("assm_gym/DoublePendulum-Track-v0")
     with pytest.raises(ValueError, match="written for trunk"):
         env.reset(options={"task": make_task("figure8")})
+
+    @dataclass(frozen=True)
+    class Flat(Line):                  # mm, but 2-D targets: not the trunk's 3-D tip
+        def _gamma(self, t):
+            return super()._gamma(t)[..., :2]
+
+    with pytest.raises(ValueError, match=r"shape \(2,\); trunk's tip has 3 coordinates"):
+        gym.make("assm_gym/Trunk-Figure8-v0", task=Flat())
+    env = gym.make("assm_gym/Trunk-Figure8-v0")
+    with pytest.raises(ValueError, match=r"shape \(2,\); trunk's tip has 3 coordinates"):
+        env.reset(options={"task": Flat()})
     for name in TASKS:                    # every shipped task fits the robot of its env
         task = make_task(name)
         assert task.units in ("mm", "m", "rad") and task.robot
+
+
+def test_info_and_reward_see_the_track_the_tube_and_the_obstacles():
+    """info's track_distance, in_tube, obstacle_distance and violation, and the reward
+    -(e / tube)^2 - 10 inside an obstacle (docs/tasks.md), on a track of one's own whose
+    obstacle holds the pendulum's rest tip."""
+    import gymnasium as gym
+
+    import assm_gym  # noqa: F401
+    from dataclasses import dataclass
+
+    from assm_gym.tasks import Sphere, Task, set_fields
+
+    env = gym.make("assm_gym/DoublePendulum-Track-v0", feedback_noise=0.0)
+    _, info = env.reset(seed=0)
+    rest = info["tip"]
+
+    @dataclass(frozen=True)
+    class Drift(Task):                 # from the rest tip, 0.2 rad per s along the first angle
+        name, units, robot = "drift", "rad", "double_pendulum"
+
+        def __post_init__(self):
+            set_fields(self, duration=2.0)
+
+        def _gamma(self, t):
+            return rest + np.multiply.outer(0.2 * np.asarray(t), np.eye(len(rest))[0])
+
+        @property
+        def obstacles(self):
+            return (Sphere(tuple(rest), 0.05),)
+
+    task = Drift()
+    env = gym.make("assm_gym/DoublePendulum-Track-v0", task=task, feedback_noise=0.0)
+    env.reset(seed=0)
+    tube = env.unwrapped.tube_radius
+    assert tube == pytest.approx(task.tube_radius) and tube == pytest.approx(0.02 * 0.4, rel=1e-3)
+    _, reward, *_, info = env.step(np.zeros(env.action_space.shape))
+    tip, target = info["tip"], info["target"]
+    dist = np.linalg.norm(tip - np.asarray(rest))
+    assert info["obstacle_distance"] == pytest.approx(dist - 0.05) and info["violation"]
+    nearest = np.min(np.linalg.norm(task.samples()[1] - tip, axis=1))
+    assert info["track_distance"] == pytest.approx(nearest, abs=1e-6)
+    assert info["in_tube"] == (nearest <= tube)
+    e = np.linalg.norm(tip - target)
+    assert reward == pytest.approx(-(e / tube) ** 2 - 10.0)
+    env.close()

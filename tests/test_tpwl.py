@@ -171,15 +171,26 @@ def test_tpwl_mpc_runs_the_start_of_a_trunk_track():
     with pytest.raises(ValueError, match="privileged"):
         ctrl.reset(EpisodeSpec.from_env(env, privileged=False))
     ctrl.reset(EpisodeSpec.from_env(env, privileged=True))
-    errs = []
+    errs_xy = []
     for _ in range(60):
         u = ctrl.act(obs, info)
         assert np.all(u >= 0) and np.all(u <= 800)
         obs, _, term, _, info = env.step(u)
         assert not term
-        errs.append(np.linalg.norm(info["tip"] - info["target"]))
+        errs_xy.append(np.linalg.norm((info["tip"] - info["target"])[:2]))
     env.close()
     assert ctrl.diagnostics()["solver_failures"] == 0
+    # zero input on the same steps: TPWL (the paper preset, not the tuned row: 0.68x
+    # here) tracks, in the x-y plane the figure-8 scores
+    zero = gym.make(env_id)
+    zero.reset(seed=0)
+    xy = list(zero.unwrapped.task.scored_axes)
+    zero_errs = [np.linalg.norm((i["tip"] - i["target"])[xy]) for i in
+                 (zero.step(np.zeros(8))[-1] for _ in range(60))]
+    zero.close()
+    errs_xy = np.array(errs_xy)
+    assert np.mean(errs_xy[30:]) < 0.8 * np.mean(zero_errs[30:]), (np.mean(errs_xy[30:]),
+                                                                  np.mean(zero_errs[30:]))
     # the local model's linearisation is its own vector field (nearest point per node)
     loc, r0 = ctrl.model.localise(None, ctrl.spec)
     lin = loc.linearise(np.tile(r0, (2, 1)), np.zeros((2, 8)))
