@@ -358,3 +358,41 @@ def test_an_unknown_observer_is_refused():
         MPC(model, observer="kalman")
     with pytest.raises(ValueError, match="observer_q"):
         MPC(model, observer="ekf", observer_q=0.0)
+
+
+def test_an_infeasible_hard_obstacle_is_softened_and_the_tip_leaves_it():
+    """docs/mpc.md: a subproblem whose hard obstacle rows are infeasible (the tip starts
+    inside the sphere) is solved once more with the penalised slack and counted in
+    ``obstacle_softened``; no subproblem fails, and the tip leaves the sphere for its
+    surface, where the target (inside it) pulls it."""
+    from assm_gym.tasks import Sphere, set_fields
+    from baselines.koopman import load_koopman
+
+    center, radius = (0.03, 0.0), 0.05            # the rest tip (0, 0) is 0.02 rad inside
+
+    @dataclass(frozen=True)
+    class HoldInside(Task):
+        name, units, robot = "hold-inside", "rad", "double_pendulum"
+
+        def __post_init__(self):
+            set_fields(self, duration=2.0)
+
+        def _gamma(self, t):
+            return np.zeros(np.shape(t) + (2,))
+
+        @property
+        def obstacles(self):
+            return (Sphere(center, radius),)
+
+        @property
+        def tube_radius(self):
+            return 0.01
+
+    settings = closed_loop("double_pendulum", "free", model="koopman").settings.replace(
+        obstacles=True, obstacle_mode="hard")
+    env = gym.make("assm_gym/DoublePendulum-Track-v0", task=HoldInside(), feedback_noise=0.0)
+    r = run_episode(MPC(load_koopman("double_pendulum"), settings), env, seed=0)
+    d = np.linalg.norm(r.tips - np.array(center), axis=1) - radius
+    assert d[0] == pytest.approx(-0.02)
+    assert r.metrics["obstacle_softened"] > 0 and r.metrics["solver_failures"] == 0
+    assert np.all(d[10:] > -0.003) and np.all(np.abs(d[-20:]) < 1e-3)   # out within 0.1 s
