@@ -57,7 +57,8 @@ def test_privileged_spec_only_for_privileged_controllers():
     from assm_gym.tasks import PerlinBox
     for c in (Peek(), PeekPriv()):
         run_episode(c, ENV, seed=0, options={"task": PerlinBox(period=0.05)})
-    assert seen[False] is None and seen[True] is not None
+    from assm_gym.robots.double_pendulum import DoublePendulum
+    assert seen[False] is None and isinstance(seen[True], DoublePendulum)
 
 
 def test_quasi_static_refuses_unprivileged_spec():
