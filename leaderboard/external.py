@@ -47,7 +47,7 @@ from pathlib import Path
 
 from controllers import Controller
 
-from .entries import ENTRIES, TRACKS, Entry, robots_of
+from .entries import ENTRIES, TRACKS, Entry, generalisation_envs, robots_of
 
 GROUP = "assm_gym.entries"
 FAMILY = "external"
@@ -242,7 +242,10 @@ def _checked_bytecode(files) -> None:
             continue
         try:
             cached = Path(importlib.util.cache_from_source(str(f)))
-            head = cached.read_bytes()[:16] if cached.is_file() else b""
+            head = b""
+            if cached.is_file():
+                with cached.open("rb") as fh:     # the header: magic, flags, source hash
+                    head = fh.read(16)
             if (head[:4] == importlib.util.MAGIC_NUMBER and int.from_bytes(head[4:8], "little") == 3
                     and head[8:16] == importlib.util.source_hash(Path(f).read_bytes())):
                 continue                       # hash-based, checked, and of this source
@@ -657,37 +660,34 @@ def model_entry(spec: str, cwd: Path | None = None) -> Entry:
         raise EntryError(f"--model {target}: learned on {robot!r}, not a robot of the "
                          f"leaderboard ({', '.join(ROBOTS)})")
     variant = meta.get("variant", "adiabatic")
-    if kind == "assm_model":
-        _check_static_map(path, target, robot, variant, where)
     prefix = "koopman-mpc" if kind == "koopman_model" else \
         {"adiabatic": "assm-mpc"}.get(variant, f"assm-mpc-{variant}")
     name = name or f"{prefix}-{_kebab(path.stem)}"
     factory = ModelFactory(str(path), kind, name)
     source = source_digest([path], (kind, name, where or ""))
-    return _entry(name, factory, where, (robot,), False, source, str(path), "model", [path],
-                  "user-learned model")
+    entry = _entry(name, factory, where, (robot,), False, source, str(path), "model", [path],
+                   "user-learned model")
+    if kind == "assm_model":
+        _check_static_map(entry, target, variant, meta.get("settings", {}).get("grid", "tip"))
+    return entry
 
 
-def _check_static_map(path: Path, target: str, robot: str, variant: str, where) -> None:
+def _check_static_map(entry: Entry, target: str, variant: str, grid: str) -> None:
     """Refuse, before any episode, an aSSM model without a static map (gridded on reduced
     coordinates, as ``assm-learn``'s QPR models of the trunk are) where the tuned row of its
-    variant penalises the deviation from the learned static inputs (``input_cost="target"``)."""
-    from controllers import load_model
+    variant penalises the deviation from the learned static inputs (``input_cost="target"``):
+    on the entry's tracks and the generalisation grid's envs it runs on in ``--full``."""
     from controllers.mpc import closed_loop, env_family
 
-    from .entries import RANDOM_ENVS
-    model = load_model(path)
-    if variant == "zeroth" or model.grid == "tip":
+    if variant == "zeroth" or grid == "tip":
         return
-    envs = envs_where(where, (robot,))
-    if not where:                           # the generalisation grid of --full too
-        envs += tuple(e for e in RANDOM_ENVS.values() if env_family(e)[0] == robot)
+    envs = list(entry.envs) + generalisation_envs([entry])
     bad = [e for e in envs if closed_loop(*env_family(e), "tuned", model=variant)
            .settings.cost.input_cost == "target"]
     if bad:
         ok = [e.split("/")[-1] for e in envs if e not in bad]
         raise EntryError(
-            f"--model {target}: its {variant} model has no static map (grid={model.grid!r}), and "
+            f"--model {target}: its {variant} model has no static map (grid={grid!r}), and "
             f"the tuned {variant} row on {', '.join(e.split('/')[-1] for e in bad)} penalises the "
             f"deviation from the learned static inputs (input_cost='target'); give a model "
             f"gridded on the static tip (assm-learn's MIDW file, or --qpr-grid tip)"
