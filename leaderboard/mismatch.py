@@ -25,7 +25,7 @@ import numpy as np
 
 from assm_gym.envs.registry import ENVS
 
-from .reports import SOURCE, THIS_RUN, UNITS
+from .reports import SOURCE, THIS_RUN, UNITS, merged
 
 PREFIX = "mismatch-"
 #: robot -> the default ranges (relative half-widths) of the mismatch condition; chosen as
@@ -149,7 +149,7 @@ def markdown(cs, units: dict[str, str], figures: dict[str, str]) -> str:
     """The ``## Mismatch`` section of leaderboard.md (empty without mismatch cells)."""
     if not cs:
         return ""
-    mixed = any(SOURCE in c for c in cs)      # reference rows merged beside this run's
+    mixed = merged(cs)
     out = ["## Mismatch", "",
            "Every entry with its models learned on the nominal robot, on drawn robots: per "
            "track K robots drawn uniformly from the robot's default ranges (relative "
@@ -233,7 +233,7 @@ def outputs(rows, units: dict[str, str], palette: dict[str, str]) -> tuple[dict[
         files[path] = figure(env_id, [c for c in cs if c["env_id"] == env_id], palette,
                              units.get(env_id, ""))
         links[env_id] = path
-    mixed = any(SOURCE in c for c in cs)
+    mixed = merged(cs)
     lines = ["env_id,controller," + ("source," if mixed else "") + "family,privileged,n_draws,"
              "n_ok,nominal_ise,ise_median,ise_q25,ise_q75,ratio_median,ratio_q25,ratio_q75"]
     for c in cs:

@@ -42,6 +42,11 @@ TUBE_DEFINITIONS = (
     "Gamma(t) (doing nothing cannot score well).")
 
 
+def merged(rows) -> bool:
+    """Whether any row or cell carries a source: reference rows merged beside this run's."""
+    return any(SOURCE in r for r in rows)
+
+
 def _cell(row) -> tuple:
     return row["env_id"], row["noise"], row["max_steps"]
 
@@ -126,12 +131,12 @@ def _csv_value(v):
 
 
 def episode_columns(rows: list[dict]) -> list[str]:
-    mixed = [SOURCE] if any(SOURCE in r for r in rows) else []
+    mixed = [SOURCE] if merged(rows) else []
     return EPISODE_COLUMNS[:2] + mixed + EPISODE_COLUMNS[2:] + extra_metrics(rows)
 
 
 def cell_columns(cells: list[dict]) -> list[str]:
-    mixed = [SOURCE] if any(SOURCE in c for c in cells) else []
+    mixed = [SOURCE] if merged(cells) else []
     metric_cols = [k for k in (cells[0] if cells else {}) if k not in CELL and k != SOURCE]
     return CELL[:5] + mixed + CELL[5:] + metric_cols
 
@@ -182,7 +187,7 @@ def _failures(cs) -> list[str]:
 
 def _track_tables(env_id: str, cells: list[dict], u: str) -> list[str]:
     out = []
-    mixed = any(SOURCE in c for c in cells)
+    mixed = merged(cells)
     for noise in dict.fromkeys(c["noise"] for c in cells if c["env_id"] == env_id):
         cs = [c for c in cells if c["env_id"] == env_id and c["noise"] == noise]
         bound = cs[0]["noise_bound"]
@@ -220,7 +225,7 @@ def _generalisation_table(env_id: str, cells: list[dict], u: str) -> list[str]:
         return []
     robot = next((r for r, e in RANDOM_ENVS.items() if e == env_id), "robot")
     seeds = max((c["seeds"] for c in cs), key=lambda x: len(x.split()))
-    mixed = any(SOURCE in c for c in cells)
+    mixed = merged(cells)
     out = [f"### {robot}: {env_id.split('/')[-1]}, {_seed_span(seeds)}", "",
            "| # | controller | " + ("row | " if mixed else "") + "rel. aSSM | rel. zero | ISE ["
            + UNITS.get(u, u + "² s") + "] | "
