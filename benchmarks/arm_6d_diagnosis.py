@@ -1,6 +1,6 @@
 """Why the arms ship 4D and not the paper's 6D aSSM models (issue 5): the evidence.
 
-    python benchmarks/arm_6d_diagnosis.py                 # both arms, up to ~5 min on 1 core
+    python benchmarks/arm_6d_diagnosis.py                 # both arms, ~10 s on 1 core
     python benchmarks/arm_6d_diagnosis.py --only short_arm
     # the short arm sampled 4x faster (dt = 0.005 s: the axial mode resolved):
     python -m controllers.ssm.probe short_arm -o /tmp/sa_dt005.npz --seed 0 -j 1 --robot-kw dt=0.005
@@ -23,6 +23,10 @@ For each arm, from its probing data file (``data/<arm>_s0.npz``, no new probing)
 4. the 30 s random-input prediction NMTE (the benchmark's run: |u_d| <= half the torque
    bound, knots every 1 s, seed 2024, re-anchored every 0.1 s) of the aSSM (QPR, MIDW)
    models of each fit.
+
+Ends with ``name=value`` lines per arm and fit (``<arm>_<fit>_test_nmte`` [%], inf where a
+point diverged; ``<arm>_<fit>_diverged``; ``<arm>_<fit>_midw_30s_nmte`` [%]) for the 4D
+preset, the plain 6D fit and the 6D Procrustes fit.
 """
 from __future__ import annotations
 
@@ -104,9 +108,10 @@ CASES = [("4D (shipped preset)", dict(dim=4), False),
          ("6D n_r = 1", dict(dim=6, n_r=1), False),
          ("6D stabilised", dict(dim=6), True),
          ("6D n_r = 1 stabilised", dict(dim=6, n_r=1), True)]
+HEADLINE = {"4D (shipped preset)": "4d", "6D": "6d", "6D procrustes": "6d_procrustes"}
 
 
-def arm(name: str, path=None) -> None:
+def arm(name: str, path=None) -> list[str]:
     spec = SPECS[name]
     data = load_dataset(path or ROOT / "data" / f"{name}_s0.npz")
     pre = LEARN_PRESETS[name]
@@ -148,6 +153,7 @@ def arm(name: str, path=None) -> None:
           + " ".join(f"{v:.2f}" for v in 1e6 * z[60:70]))
     rb = make_robot(name, **data.robot_kwargs)
     run = controlled_test_run(rb, 30.0, 0.5 * rb.torque_limit, 1.0, seed=2024)
+    heads = []
     for label, over, stab in CASES:
         st.StaticSSM.fit = _stabilised_fit if stab else _ORIG_FIT
         try:
@@ -174,16 +180,27 @@ def arm(name: str, path=None) -> None:
               + f"; unstable linear part at {unst}/{len(nm)} points; 30 s NMTE "
               + ", ".join(f"{k} {v:.2f}%" for k, v in lp.items()) + f"; fit {fit_s:.1f} s")
         print("      origin spectrum: " + ", ".join(f"{v.real:.2f}{v.imag:+.2f}i" for v in lam))
+        tag = HEADLINE.get(label)
+        if tag:
+            heads += [f"{name}_{tag}_test_nmte={np.mean(nm):.4g}",
+                      f"{name}_{tag}_diverged={int(np.sum(~np.isfinite(nm)))}",
+                      f"{name}_{tag}_midw_30s_nmte={lp['adiabatic_midw']:.4g}"]
+    return heads
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default="short_arm,long_arm")
-    ap.add_argument("--data", help="another data file of the (single) --only arm")
+    ap.add_argument("--only", default="short_arm,long_arm",
+                    help="comma-separated arms (default short_arm,long_arm)")
+    ap.add_argument("--data", help="another data file of the (single) --only arm (default "
+                                   "data/<arm>_s0.npz)")
     a = ap.parse_args(argv)
     np.seterr(all="ignore")
+    heads = []
     for name in a.only.split(","):
-        arm(name.strip(), a.data)
+        heads += arm(name.strip(), a.data)
+    for h in heads:
+        print(h)
     return 0
 
 
