@@ -3,6 +3,7 @@ on training tasks only (issue 19, item 1).
 
     python benchmarks/model_vs_koopman.py                       # both arms, ~4 min on 1 core
     python benchmarks/model_vs_koopman.py --robots short_arm --seeds 101 102 103
+    python benchmarks/model_vs_koopman.py --robots trunk --family planar --seeds 101 102 103
 
 For each robot, the models of its closed-loop row (``controllers/mpc/settings.py``): the
 aSSM, its first and zeroth orders, and the Koopman model (``baselines/koopman.py``), all
@@ -72,9 +73,9 @@ TEST_SEEDS = range(200, 210)
 VARIANTS = ("adiabatic", "first", "zeroth")
 
 
-def models_of(robot: str) -> dict:
+def models_of(robot: str, family: str = "free") -> dict:
     """The row's three SSM variants (as planning models) and the Koopman model."""
-    rows = {v: closed_loop(robot, model=v) for v in VARIANTS}   # each variant's interpolation
+    rows = {v: closed_loop(robot, family, model=v) for v in VARIANTS}   # each variant's interpolation
     out = {v: SSMPlanningModel(load_pretrained(r.recipe, v, r.interpolation)) for v, r in rows.items()}
     out["koopman"] = load_koopman(robot)
     return out
@@ -85,9 +86,10 @@ def _history(obs, t: int, n: int) -> np.ndarray:
     return np.concatenate([np.repeat(h[:1], n - len(h), 0), h]) if len(h) < n else h
 
 
-def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dict:
+def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5, axes=None) -> dict:
     """Mean tip errors (N + 1,) of ``pm``'s k-step predictions along (obs, U): raw, offset-
-    corrected and hold; and, with ``qp = (Qz, Ru, S)`` (scalar weights, the input scale
+    corrected and hold, over the workspace ``axes`` (default all; the best start fits every
+    axis); and, with ``qp = (Qz, Ru, S)`` (scalar weights, the input scale
     S (n_u,) of the QP's variables u = u_c + S v), the median condition number of the
     condensed QP Hessian Qz G^T G + Ru S^2 over the horizon (G: the inputs' effect on
     the tips, backward Euler along the roll-out)."""
@@ -104,10 +106,11 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dic
         lin = loc.linearise(rs, np.concatenate([U[t:t + 1], U[t:t + N]]))
         z = np.einsum("nij,nj->ni", lin.H, rs) + lin.g
         zt = obs[t:t + N + 1, :z.shape[1]]
-        raw.append(np.linalg.norm(z - zt, axis=1))
-        corr.append(np.linalg.norm(z - z[:1] + zt[:1] - zt, axis=1))
-        hold.append(np.linalg.norm(zt[:1] - zt, axis=1))
-        best.append(_best_start_errors(loc, rs[0], U[t:t + N], zt, dt))
+        ax = slice(None) if axes is None else list(axes)
+        raw.append(np.linalg.norm((z - zt)[:, ax], axis=1))
+        corr.append(np.linalg.norm((z - z[:1] + zt[:1] - zt)[:, ax], axis=1))
+        hold.append(np.linalg.norm((zt[:1] - zt)[:, ax], axis=1))
+        best.append(_best_start_errors(loc, rs[0], U[t:t + N], zt, dt, axes))
         # condensed QP: tips over the horizon as a linear map of the inputs (backward Euler)
         Ad, Bd, _ = backward_euler(lin.A[1:], lin.B[1:], lin.c[1:], dt)
         G = np.zeros((N, z.shape[1], N, w))
@@ -126,20 +129,24 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5) -> dic
             "cond": float(np.median(cond)) if cond else float("nan")}
 
 
-def _best_start_errors(loc, r0, U, zt, dt: float) -> np.ndarray:
-    """Tip errors (N + 1,) of the roll-out under U (N, n_u) from the start state that fits
-    the recorded tips zt (N + 1, n_w) best (least squares from r0)."""
+def _best_start_errors(loc, r0, U, zt, dt: float, axes=None) -> np.ndarray:
+    """Tip errors (N + 1,) over ``axes`` (default all) of the roll-out under U (N, n_u) from
+    the start state that fits the recorded tips zt (N + 1, n_w) best (least squares from r0)."""
     _, z = fit_start(loc, r0, U, zt, dt, tol=1e-12)
-    return np.linalg.norm(np.where(np.isfinite(z), z - zt, 1e6), axis=1)
+    e = np.where(np.isfinite(z), z - zt, 1e6)
+    return np.linalg.norm(e if axes is None else e[:, list(axes)], axis=1)
 
 
-def static_checks(robot, pm, targets) -> dict:
-    """Static-map error shares and steady-state gain errors at the model's static inputs."""
+def static_checks(robot, pm, targets, axes=None) -> dict:
+    """Static-map error shares (over ``axes``, default all) and steady-state gain errors at
+    the model's static inputs."""
     rest = robot.static_tip(np.zeros(robot.n_u))
+    ax = slice(None) if axes is None else list(axes)
     maps, gains = [], []
     for z in targets:
         u = np.clip(pm.static_inputs(z[None])[0], robot.u_low, robot.u_high)
-        maps.append(np.linalg.norm(robot.static_tip(u) - z) / max(np.linalg.norm(z - rest), 1e-12))
+        maps.append(np.linalg.norm((robot.static_tip(u) - z)[ax])
+                    / max(np.linalg.norm((z - rest)[ax]), 1e-12))
         with robot.preserved():
             robot.state = robot.equilibrium(u)
             o = robot.observable()
@@ -157,11 +164,21 @@ def main(argv=None) -> None:
     ap.add_argument("--robots", nargs="+", default=["short_arm", "long_arm"], choices=sorted(ENV))
     ap.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
     ap.add_argument("--open-loop-s", type=float, default=10.0, help="open-loop run length [s]")
+    ap.add_argument("--family", choices=("free", "planar"), default="free",
+                    help="the task family (default free: the robot's *-Random-v0 tracks); "
+                         "planar (trunk only): the sweep's planar training tracks, "
+                         "mpc_sweep.PlanarBowl (x-y scored, z = 0), at the planar row, every "
+                         "error over x-y only")
     args = ap.parse_args(argv)
     if set(args.seeds) & set(TEST_SEEDS):
         ap.error("seeds 200-209 are the test set: nothing is diagnosed or chosen on them")
+    if args.family == "planar" and set(args.robots) != {"trunk"}:
+        ap.error("the planar family exists for the trunk only: --robots trunk")
+    axes = (0, 1) if args.family == "planar" else None
+    if axes is not None:
+        from mpc_sweep import PlanarBowl    # the sweep's planar training tracks
     for rb in args.robots:
-        row, models, robot = closed_loop(rb), models_of(rb), make_robot(rb)
+        row, models, robot = closed_loop(rb, args.family), models_of(rb, args.family), make_robot(rb)
         N, dt, c = int(row.settings.cost.horizon), robot.dt, row.settings.cost
         qp = (float(c.Qz), float(c.Ru), 0.5 * np.asarray(robot.u_high - robot.u_low, float))
         cl = {m: [] for m in models}
@@ -169,18 +186,19 @@ def main(argv=None) -> None:
         targets = []
         for seed in args.seeds:
             mpc = ASSMMPC(models["adiabatic"].ssm, row.settings)
-            r = run_episode(mpc, ENV[rb], seed=seed)
+            r = (run_episode(mpc, ENV[rb], seed=seed) if axes is None else
+                 run_episode(mpc, ENV[rb], seed=0, options={"task": PlanarBowl(seed, n_cells=4)}))
             for k in ("scp_rejected", "solver_failures", "ise"):
                 sol[k].append(r.metrics[k])
             sol["at_bound"].append(float(np.mean(np.isclose(r.inputs, robot.u_low)
                                                   | np.isclose(r.inputs, robot.u_high))))
             for m, pm in models.items():
-                cl[m].append(kstep_errors(pm, r.observed, r.inputs, dt, N, qp))
+                cl[m].append(kstep_errors(pm, r.observed, r.inputs, dt, N, qp, axes=axes))
             targets += list(np.asarray(r.task(np.linspace(0.1, r.task.duration, 8)), float))
         p = preset(rb)
         delta = 0.5 * np.asarray(robot.u_high - robot.u_low) / 2
         ol_run = controlled_test_run(robot, args.open_loop_s, delta, p["knot_dt"], seed=7)
-        print(f"== {rb}: horizon N = {N}, seeds {args.seeds}; aSSM MPC ISE "
+        print(f"== {rb} ({args.family}): horizon N = {N}, seeds {args.seeds}; aSSM MPC ISE "
               f"{' '.join(f'{x:.4g}' for x in sol['ise'])}, SCP rejected {sol['scp_rejected']}, "
               f"failed {sol['solver_failures']}, inputs at a bound "
               f"{' '.join(f'{x:.2f}' for x in sol['at_bound'])}")
@@ -190,8 +208,8 @@ def main(argv=None) -> None:
         res = {}
         for m, pm in models.items():
             c = {k: np.mean([e[k] for e in cl[m]], 0) for k in ("raw", "corrected", "hold", "best")}
-            ol = kstep_errors(pm, ol_run.obs, ol_run.u, dt, N)
-            st = static_checks(robot, pm, targets)
+            ol = kstep_errors(pm, ol_run.obs, ol_run.u, dt, N, axes=axes)
+            st = static_checks(robot, pm, targets, axes)
             cond = float(np.median([e["cond"] for e in cl[m]]))
             res[m] = dict(k0=c["raw"][0], k1=c["raw"][1], kN=c["raw"][N], k1c=c["corrected"][1],
                           kNc=c["corrected"][N], hold1=c["hold"][1], holdN=c["hold"][N],

@@ -51,9 +51,9 @@ last lines are each model's choice as name=value, and the sweep's cost.
 Families (trunk only): the same training tracks changed as the family asks. "obstacles"
 at the constrained family's speed (21.8 mm/s) with five spheres cut into them as the
 Pacman-with-obstacles recipe places them, each model at its free row's Ru with the paper's
-0.05 s horizon, the margin and the input cost swept; "planar" scored in x-y with the
+0.05 s horizon, the margin, the input cost and the tip offset swept; "planar" scored in x-y with the
 target in the plane z = 0 (below the bowl off centre, as a planar track has it), each
-model at its free row's horizon and Ru, the input cost swept; "above" lifted 10 mm out of
+model at its free row's horizon and Ru, the input cost and the tip offset swept; "above" lifted 10 mm out of
 the static bowl, a check with no row of its own. So the trunk's free rows go into the
 table before its obstacles and planar sweeps run.
 
@@ -62,11 +62,11 @@ Cost (measured: ``episode_cpu_s``, each episode's CPU time summed; the wall time
 that): 3.0-3.4 s an episode on the pendulum and the arms, so a robot's whole free sweep
 (every model, the whole grid, 5 seeds) is 175-280 episodes and 9-14 min of one core
 (about half at ``--n-jobs 2`` on an idle machine). Episodes with a small Ru are the
-slowest (up to 20 s: more SCP iterations). The trunk's free grid is 280 episodes plus
-TPWL's 40: on the trunk's physics of this commit, seed 101 at horizon 5 and Ru 1e-5, an
-aSSM episode took 4 s of CPU and a TPWL one 15 s (its 28-D subproblems go to Clarabel),
-so ~30 min of one core, ~15 min at ``--n-jobs 2``: TPWL is affordable (time it again
-first, above, after the physics changes).
+slowest (up to 20 s: more SCP iterations). The trunk's free grid (with the tip offset
+and Ru down to 1e-8) is 960 episodes, 1811 s of episode CPU (30 min of one core; 1.2 s an
+aSSM episode on the sweep's short tracks, up to 10 s a TPWL one at a small Ru, its 28-D
+subproblems going to Clarabel), so about 16 min at ``--n-jobs 2``; the planar family is
+80 episodes (2.2 min), the obstacles family 320 (37 min of episode CPU, most of it TPWL's).
 """
 from __future__ import annotations
 
@@ -114,7 +114,10 @@ GRID = {
     # variant; the Koopman MPC's best Ru lies four decades below the aSSM's
     "double_pendulum": dict(horizon=[10], Ru=[1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6],
                             input_cost=COSTS),
-    "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
+    # the trunk's rows are the only ones with the tip offset swept (the arms' rows all take
+    # it, issue 19): with it the aSSM variants' best Ru fell to 1e-6, so the grid reaches 1e-8
+    "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS,
+                  tip_offset=[False, True]),
     "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
     # the paper's 0.1 s horizon only: the long arm's episodes are the slowest; both
     # interpolations of its static SSMs (issue 26: over the workspace-wide probing, MIDW's
@@ -128,11 +131,12 @@ INTERPOLATED = ("adiabatic", "first")
 # episode (the same target speed; a sweep of this machine's affordable length)
 TASK_KW = {"double_pendulum": dict(period=15.0, n_cells=2), "trunk": dict(n_cells=4),
            "short_arm": dict(n_cells=2), "long_arm": dict(n_cells=1)}
-OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5, 1.0], input_cost=COSTS)
+OBSTACLE_GRID = dict(obstacle_margin=[0.1, 0.25, 0.5, 1.0], input_cost=COSTS,
+                     tip_offset=[False, True])
 OBSTACLE_HORIZON = 5  # the paper's 0.05 s horizon with constraints (trunk dt = 0.01 s)
 # the check families (planar: x-y scored, the plane z = 0 below the bowl, as a planar
 # track has it; above: the bowl lifted out of reach): each model's free row with each cost
-CHECK_GRID = dict(input_cost=COSTS)
+CHECK_GRID = dict(input_cost=COSTS, tip_offset=[False, True])
 LIFT = 10.0          # [mm] the above family's height over the bowl (reached in the first 2 s)
 STATELESS = ("total", "target")   # input costs whose centre does not follow the state
 # the input cost a model runs for each cost of the grid (None: it has none of that kind);
@@ -342,6 +346,15 @@ def main(argv=None) -> None:
     ap.add_argument("--obstacle-margin", type=float, nargs="+",
                     help="the obstacles family's margins [workspace units] (default: "
                          "OBSTACLE_GRID); widen it where a choice lies on its edge")
+    ap.add_argument("--tip-offset", choices=("off", "on"), nargs="+",
+                    help="the grid's tip offsets (the cost sees the predicted tips shifted by "
+                         "the observed tip's offset from the model's; docs/mpc.md): 'off', 'on' "
+                         "or both (default: GRID's, both on the trunk; elsewhere not swept, "
+                         "each model's free row's)")
+    ap.add_argument("--observer", choices=("chart", "ekf", "mhe"), nargs="+",
+                    help="also sweep the estimate of r0 (docs/mpc.md; 'chart' the model's own, "
+                         "'ekf', 'mhe'; Koopman and TPWL have none to choose) (default: not "
+                         "swept, each model's free row's)")
     ap.add_argument("--n-jobs", type=workers, default=1)
     ap.add_argument("--rescore", type=Path, nargs="+", metavar="CSV",
                     help="score the episodes of earlier runs' per-episode CSVs (those in this "
@@ -361,6 +374,10 @@ def main(argv=None) -> None:
     for k in ("input_cost", "horizon", "Ru", "obstacle_margin"):
         if getattr(args, k) and k in grid:
             grid[k] = getattr(args, k)
+    if args.tip_offset:
+        grid["tip_offset"] = [v == "on" for v in dict.fromkeys(args.tip_offset)]
+    if args.observer:
+        grid["observer"] = list(dict.fromkeys(args.observer))
     keys = list(grid)
     tasks = sweep_tasks(args.robot, args.family, args.seeds)
     jobs = []
@@ -368,6 +385,8 @@ def main(argv=None) -> None:
         g = dict(grid, input_cost=model_costs(args.robot, m, grid["input_cost"]))
         if "interpolation" in g and m not in INTERPOLATED:
             g["interpolation"] = ["-"]          # none to choose: run once
+        if "observer" in g and m not in SSM_MODELS:
+            g["observer"] = ["chart"]           # the state is observed: run once
         jobs += [(args.robot, args.family, m, dict(zip(keys, vals)), t)
                  for vals in itertools.product(*g.values()) for t in tasks]
     t0, c0 = time.perf_counter(), time.process_time()

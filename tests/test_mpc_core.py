@@ -45,7 +45,7 @@ class _Figure8AllAxes(Figure8):
 
 
 # the trunk settings the monolithic MPC's PRESETS gave (before the sweep chose new ones)
-OLD_TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5, input_cost="total")
+OLD_TRUNK = dict(horizon=2, Qz=1.0, Ru=1e-5, input_cost="total", tip_offset=False)
 # the pendulum's row the reference inputs were checked with (before the sweep per model)
 OLD_PENDULUM = dict(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")
 
@@ -98,6 +98,15 @@ def test_settings_group_and_flat_names():
 
 RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
 SWEEPS = sorted(RESULTS.glob("mpc_sweep_*_summary.csv"))
+SWEPT = ("horizon", "Ru", "input_cost", "obstacle_margin", "tip_offset")
+
+
+def _swept_value(got, text: str):
+    """A summary CSV's text as the type of the row's setting (bools are written True/False)."""
+    if isinstance(got, bool):
+        assert text in ("True", "False"), text
+        return text == "True"
+    return type(got)(text)
 
 
 def test_every_model_has_its_own_row_and_none_borrows_another():
@@ -132,10 +141,10 @@ def test_tuned_rows_are_the_recorded_sweeps_choices(path):
         if family == "above":          # a check family: no row of its own
             continue
         flat = closed_loop(robot, family, "tuned", r["model"]).settings.flat()
-        for key in ("horizon", "Ru", "input_cost", "obstacle_margin"):
+        for key in SWEPT:
             if key in r:
                 got = flat[key]
-                assert got == type(got)(r[key]), (robot, family, r["model"], key)
+                assert got == _swept_value(got, r[key]), (robot, family, r["model"], key)
 
 
 def test_pretrained_mpc_takes_the_variants_own_row(monkeypatch):
@@ -253,11 +262,14 @@ class _BowlCircle(Task):
 
 
 def test_assm_beats_its_zeroth_order_on_the_bowl():
-    """Off centre the aSSM's static map (input_cost "target", the tuned trunk row) holds
-    the tip where the zeroth order's origin model cannot (issue: item 6)."""
+    """Off centre the aSSM's static map (input_cost "target") holds the tip where the zeroth
+    order's origin model cannot (issue: item 6). Without the tip offset, which on the
+    trunk's tuned rows cancels most of either model's static bias (docs/mpc.md, *The
+    trunk's tip offset*), at the rows of before it: horizon 5, Ru 1e-5."""
     out = {}
+    kw = dict(horizon=5, Ru=1e-5, input_cost="target", tip_offset=False)
     for v in ("adiabatic", "zeroth"):
-        r = run_episode(pretrained_mpc(robot="trunk", variant=v), "assm_gym/Trunk-Random-v0",
+        r = run_episode(pretrained_mpc(robot="trunk", variant=v, **kw), "assm_gym/Trunk-Random-v0",
                         seed=0, options={"task": _BowlCircle()})
         late = r.t >= 1.0
         out[v] = ise(r.t[late], r.tips[late], r.targets[late])

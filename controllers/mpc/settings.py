@@ -67,9 +67,11 @@ def _paper(recipe: str, interpolation: str, s: MPCSettings, koopman_Ru=None,
 
 # the trunk's rows come from the sweeps per model on the barrier trunk: free first, then
 # planar and obstacles from each model's free row (benchmarks/mpc_sweep.py's docstring)
-_TRUNK_FREE = _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")
-_TPWL_FREE = _s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total", solver=TPWL_SOLVER)
-_TRUNK_OBSTACLES = _TRUNK_FREE.replace(obstacle_margin=1.0)
+_ASSM_FREE = _s(horizon=2, Qz=1.0, Ru=1e-6, input_cost="total", tip_offset=True)
+_ZEROTH_FREE = _s(horizon=5, Qz=1.0, Ru=1e-6, input_cost="target", tip_offset=True)
+_KOOPMAN_FREE = _s(horizon=5, Qz=1.0, Ru=1e-5, input_cost="target")
+_TPWL_FREE = _s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total", tip_offset=True,
+                solver=TPWL_SOLVER)
 
 TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # benchmarks/results/mpc_sweep_double_pendulum_free_summary.csv: horizon 10 x Ru {1e-1 ..
@@ -88,36 +90,40 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     ("double_pendulum", "free", "paper"): _paper(
         "double_pendulum", "qpr", _s(horizon=10, Qz=10.0, Ru=1e-2, input_cost="target")),
     # benchmarks/results/mpc_sweep_trunk_free_summary.csv (the trunk with its volume
-    # barrier): horizon {2, 5} x Ru {1e-3 .. 1e-6} x input cost {total, target}, seeds
-    # 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be left out without
-    # changing the choice): aSSM 0.773 (1.32, 4/5; total at h2, Ru 1e-6: 1.13x), first 1.06
-    # (0.66, 5/5), zeroth 1.36 (0.39, 5/5), Koopman 4.31 (0.42, 5/5), TPWL 140 (0.43, 5/5;
-    # its episodes rerun with its interior-point solver, TPWL_SOLVER: the same choice).
-    # Every aSSM model and Koopman choose the same setting: Ru penalises the deviation from
-    # the model's own static input at each target (docs/mpc.md, "The static-height bias")
+    # barrier): horizon {2, 5} x Ru {1e-3 .. 1e-8} x input cost {total, target} x tip offset
+    # {off, on}, seeds 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be left out
+    # without changing the choice): aSSM 0.176 (0.21, 5/5), first 0.225 (0.48, 5/5), zeroth
+    # 0.383 (0.52, 4/5), Koopman 4.31 (0.42, 5/5; the offset changes nothing: its state holds
+    # the observed tip), TPWL 102 (0.94, 4/5). Without the tip offset (the sweep before):
+    # aSSM 0.773, first 1.06, zeroth 1.36, TPWL 140
     ("trunk", "free", "tuned"): _row(
-        "trunk_5d", "midw", adiabatic=_TRUNK_FREE, first=_TRUNK_FREE, zeroth=_TRUNK_FREE,
-        koopman=_TRUNK_FREE, tpwl=_TPWL_FREE),
+        "trunk_5d", "midw", adiabatic=_ASSM_FREE, first=_ASSM_FREE, zeroth=_ZEROTH_FREE,
+        koopman=_KOOPMAN_FREE, tpwl=_TPWL_FREE),
     # benchmarks/results/mpc_sweep_trunk_planar_summary.csv: each model's free horizon and Ru,
-    # the input cost chosen on planar training tracks (x-y scored, z = 0 below the bowl),
-    # seeds 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be left out): aSSM
-    # total 0.110 (0.30, 5/5; target 1.10x), first target 0.093 (1.00, 0/5; total 1.03x: a
-    # tie), zeroth target 0.461 (0.55; its only cost), Koopman target 0.029 (0.43, 5/5;
-    # total 3.3x), TPWL total 96.0 (0.40; its only cost; 112 with OSQP)
+    # the input cost and the tip offset chosen on planar training tracks (x-y scored, z = 0
+    # below the bowl), seeds 101-105; median ISE [mm^2 s] (IQR / median, seeds that can be
+    # left out): aSSM total, offset 0.0179 (0.45, 5/5; target 1.26x), first total, offset
+    # 0.0192 (0.21; target 1.25x), zeroth target, offset 0.0162 (1.12), Koopman target 0.0295
+    # (0.43, 5/5; total 3.3x), TPWL total, offset 93.0 (0.38, 1/5; without 1.03x): each
+    # model's free row. Before the trunk's rows had the offset: aSSM 0.110, Koopman 0.029
     ("trunk", "planar", "tuned"): _row(
-        "trunk_5d", "midw", adiabatic=_TRUNK_FREE.replace(input_cost="total"),
-        first=_TRUNK_FREE, zeroth=_TRUNK_FREE, koopman=_TRUNK_FREE, tpwl=_TPWL_FREE),
-    # each model's free row with the paper's 0.05 s horizon; the margin {0.1, 0.25, 0.5, 1} mm
-    # and the input cost from benchmarks/results/mpc_sweep_trunk_obstacles_summary.csv (the
-    # fewest seeds of 101-105 deeper than 0.05 mm into an obstacle, then the score). Only a
-    # 1 mm margin keeps every aSSM variant's seeds out (0 of 5; 0.5 mm: 1-2 of 5), at a
-    # median ISE of 27.9 (aSSM), 26.8 (first), 28.3 (zeroth) mm^2 s against 17.6-19.9 at
-    # 0.5 mm; Koopman violates on 4 of 5 seeds at every margin (1 mm, total: 115); TPWL on
-    # none, and its ISE does not depend on the margin (5269 at every margin to 2e-6
-    # relative with its interior-point solver, 0.25 mm lowest; with OSQP 4953, 0.1 mm)
+        "trunk_5d", "midw", adiabatic=_ASSM_FREE, first=_ASSM_FREE, zeroth=_ZEROTH_FREE,
+        koopman=_KOOPMAN_FREE, tpwl=_TPWL_FREE),
+    # each model's free row with the paper's 0.05 s horizon; the margin {0.1, 0.25, 0.5, 1} mm,
+    # the input cost and the tip offset from
+    # benchmarks/results/mpc_sweep_trunk_obstacles_summary.csv (the fewest seeds of 101-105
+    # deeper than 0.05 mm into an obstacle, then the score). Only a 1 mm margin keeps every
+    # aSSM variant's seeds out (0 of 5; 0.5 mm: 1-2 of 5 with the offset), at a median ISE of
+    # 24.4 (aSSM), 24.0 (first), 24.3 (zeroth) mm^2 s, each with "target" and the offset
+    # (without it: 27.9, 26.8, 28.3); Koopman violates on 4 of 5 seeds at every margin (1 mm,
+    # total: 112); TPWL on none, its ISE the same at every margin to 2e-5 (5244 with the
+    # offset, 5269 without)
     ("trunk", "obstacles", "tuned"): _row(
-        "trunk_5d", "midw", adiabatic=_TRUNK_OBSTACLES, first=_TRUNK_OBSTACLES,
-        zeroth=_TRUNK_OBSTACLES, koopman=_TRUNK_OBSTACLES.replace(input_cost="total"),
+        "trunk_5d", "midw",
+        adiabatic=_ASSM_FREE.replace(horizon=5, obstacle_margin=1.0, input_cost="target"),
+        first=_ASSM_FREE.replace(horizon=5, obstacle_margin=1.0, input_cost="target"),
+        zeroth=_ZEROTH_FREE.replace(obstacle_margin=1.0),
+        koopman=_KOOPMAN_FREE.replace(obstacle_margin=1.0, input_cost="total"),
         tpwl=_TPWL_FREE.replace(horizon=5, obstacle_margin=0.25)),
     ("trunk", "free", "paper"): _paper("trunk_5d", "midw", _s(horizon=2, Qz=1.0, Ru=1e-3),
                                        tpwl=True),
