@@ -404,14 +404,16 @@ def test_a_learned_model_file_gets_an_mpc_row(tmp_path, counted):
 
 
 def test_a_model_without_the_static_map_its_rows_need_is_refused_up_front():
-    """The trunk's tuned aSSM rows center the input cost on the learned static inputs
-    (input_cost='target'); a QPR file gridded on reduced coordinates has no static map.
-    It is refused before any episode, naming where it can run, and accepted there."""
+    """The trunk's tuned aSSM row with obstacles centers the input cost on the learned static
+    inputs (input_cost='target'); a QPR file gridded on reduced coordinates has no static
+    map. It is refused before any episode, naming where it can run, and accepted there."""
     from controllers.ssm.pretrained import pretrained_path
     qpr = str(pretrained_path("trunk_5d", "adiabatic", "qpr"))
-    with pytest.raises(external.EntryError, match=r"no static map .*Trunk-PacmanObstacles-v0"
-                       r".*run this one where it can: .*@Trunk-Figure8-v0$"):
+    with pytest.raises(external.EntryError, match=r"no static map .*on Trunk-PacmanObstacles-v0 "
+                       r"penalises.*run this one where it can: .*@Trunk-Figure8-v0,") as err:
         external.model_entry(qpr)
+    where = str(err.value).split("@")[-1].split(",")
+    assert "Trunk-PacmanObstacles-v0" not in where and "Trunk-Random-v0" in where
     assert external.envs_where("Trunk-Figure8-v0", None) == ("assm_gym/Trunk-Figure8-v0",)
     entry = external.model_entry(qpr + "@Trunk-Figure8-v0")
     assert entry.factory("assm_gym/Trunk-Figure8-v0").model.ssm.grid == "reduced"
