@@ -118,11 +118,13 @@ GRID = {
     # it, issue 19): with it the aSSM variants' best Ru fell to 1e-6, so the grid reaches 1e-8
     "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS,
                   tip_offset=[False, True]),
-    "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS),
+    # the arms' grids reach 1e-8: at 1e-6 the aSSM and zeroth (short arm) and the first and
+    # zeroth orders (long arm) chose the edge
+    "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS),
     # the paper's 0.1 s horizon only: the long arm's episodes are the slowest; both
     # interpolations of its static SSMs (issue 26: over the workspace-wide probing, MIDW's
     # local weights and QPR's one quadratic differ most)
-    "long_arm": dict(horizon=[5], Ru=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6], input_cost=COSTS,
+    "long_arm": dict(horizon=[5], Ru=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS,
                      interpolation=["qpr", "midw"]),
 }
 # the models that have an interpolation of static SSMs (the zeroth order is one SSM)
