@@ -95,6 +95,7 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5, axes=N
     the tips, backward Euler along the roll-out)."""
     starts = np.arange(0, len(U) - N, stride)
     raw, corr, hold, cond, best = [], [], [], [], []
+    ax = slice(None) if axes is None else list(axes)
     w = U.shape[1]
     for t in starts:
         loc, r0 = pm.localise(_history(obs, t, pm.n_history), None)
@@ -106,7 +107,6 @@ def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5, axes=N
         lin = loc.linearise(rs, np.concatenate([U[t:t + 1], U[t:t + N]]))
         z = np.einsum("nij,nj->ni", lin.H, rs) + lin.g
         zt = obs[t:t + N + 1, :z.shape[1]]
-        ax = slice(None) if axes is None else list(axes)
         raw.append(np.linalg.norm((z - zt)[:, ax], axis=1))
         corr.append(np.linalg.norm((z - z[:1] + zt[:1] - zt)[:, ax], axis=1))
         hold.append(np.linalg.norm((zt[:1] - zt)[:, ax], axis=1))

@@ -63,10 +63,13 @@ that): 3.0-3.4 s an episode on the pendulum and the arms, so a robot's whole fre
 (every model, the whole grid, 5 seeds) is 175-280 episodes and 9-14 min of one core
 (about half at ``--n-jobs 2`` on an idle machine). Episodes with a small Ru are the
 slowest (up to 20 s: more SCP iterations). The trunk's free grid (with the tip offset
-and Ru down to 1e-8) is 960 episodes, 1811 s of episode CPU (30 min of one core; 1.2 s an
+and Ru down to 1e-8) is 840 episodes (Koopman MPC runs the offset off only: its state holds
+the observed tip, and its 120 runs with it gave the same ISE to the bit); the 960 episodes
+of the committed run took 1811 s of episode CPU (30 min of one core; 1.2 s an
 aSSM episode on the sweep's short tracks, up to 10 s a TPWL one at a small Ru, its 28-D
-subproblems going to Clarabel), so about 16 min at ``--n-jobs 2``; the planar family is
-80 episodes (2.2 min), the obstacles family 320 (37 min of episode CPU, most of it TPWL's).
+subproblems going to Clarabel), about half of it at ``--n-jobs 2``; the planar family is
+70 episodes (80 run: 2.2 min), the obstacles family 280 (320 run: 37 min of episode CPU, most
+of it TPWL's).
 """
 from __future__ import annotations
 
@@ -389,6 +392,8 @@ def main(argv=None) -> None:
             g["interpolation"] = ["-"]          # none to choose: run once
         if "observer" in g and m not in SSM_MODELS:
             g["observer"] = ["chart"]           # the state is observed: run once
+        if "tip_offset" in g and m == "koopman":
+            g["tip_offset"] = [False]           # its state holds the observed tip: d = 0
         jobs += [(args.robot, args.family, m, dict(zip(keys, vals)), t)
                  for vals in itertools.product(*g.values()) for t in tasks]
     t0, c0 = time.perf_counter(), time.process_time()
