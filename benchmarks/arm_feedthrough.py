@@ -128,7 +128,7 @@ def main(argv=None) -> None:
         print(f"== {rb}: horizon N = {N}, aSSM MPC ISE "
               + " / ".join(f"{r.metrics['ise']:.4g}" for r in eps) + f" (seeds {args.seeds})")
         for m, pm in models.items():
-            ws = [windows(pm, r.observed, r.inputs, dt, N) for r in eps]
+            ws = [windows(pm, r.observables, r.inputs, dt, N) for r in eps]
             sigs = [paths(r.inputs, dt, PAIRS[rb], KEPT[rb]) for r in eps]
             plain = np.mean([np.linalg.norm(e[N]) for e, _ in ws[1]])
             line = [f"plain {1e3 * plain:.3f}"]

@@ -223,7 +223,7 @@ def main(argv=None) -> int:
                   f"{1e3 * e['corrected'][1]:7.3f} k={N} {1e3 * e['corrected'][N]:7.2f} mm | hold k={N} "
                   f"{1e3 * e['hold'][N]:6.2f} mm | best start k={N} {1e3 * e['best'][N]:7.3f} mm")
         for h in (args.horizons or [N]) if shipped else []:
-            best = np.mean([kstep_errors(pm, r.observed, r.inputs, robot.dt, h)["best"][h]
+            best = np.mean([kstep_errors(pm, r.observables, r.inputs, robot.dt, h)["best"][h]
                             for r in shipped])
             out["closed_loop_best" if h == N else f"closed_loop_best_{h}"] = best
             print(f"  along the shipped aSSM MPC's closed loops (seeds {args.best_start}): "
@@ -231,7 +231,7 @@ def main(argv=None) -> int:
         if args.window_fit:
             M = args.window_fit
             paths = [("fast inputs", runs["fast"].obs, runs["fast"].u)] + (
-                [("the shipped closed loops", r.observed, r.inputs) for r in shipped])
+                [("the shipped closed loops", r.observables, r.inputs) for r in shipped])
             w = [window_errors(pm, o, u, robot.dt, N, M) for _, o, u in paths]
             shown = [("fast inputs", w[0])] + (
                 [("the shipped closed loops", tuple(np.mean(w[1:], axis=0)))] if shipped else [])
@@ -274,7 +274,7 @@ def main(argv=None) -> int:
                     mpc.model = planning(mpc.model.ssm)
                     r = run_episode(mpc, ENV, seed=seed)
                     ise.append(np.inf if r.diverged else r.metrics["ise"])
-                    own.append(kstep_errors(planning(model), r.observed, r.inputs,
+                    own.append(kstep_errors(planning(model), r.observables, r.inputs,
                                             robot.dt, N)["best"][N])
                 print(f"  closed loop (seeds {args.closed_loop}): ISE " + " ".join(f"{x:.4g}" for x in ise)
                       + f"; best start k={N} along them {1e3 * np.mean(own):.3f} mm")

@@ -372,7 +372,7 @@ def record_runs(row) -> dict:
         t0 = time.time()
         r = run_episode(ASSMMPC(load_pretrained(row.recipe, "adiabatic", row.interpolation), row.settings),
                         ENV, seed=s)
-        runs[f"cl{s}"] = (np.asarray(r.observed), np.asarray(r.inputs), robot.dt)
+        runs[f"cl{s}"] = (np.asarray(r.observables), np.asarray(r.inputs), robot.dt)
         say(f"shipped aSSM MPC, seed {s}: ISE {r.metrics['ise']:.4g} diverged {r.diverged} "
             f"({time.time() - t0:.0f} s, {len(r.inputs)} steps)")
     return runs

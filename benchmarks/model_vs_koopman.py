@@ -88,7 +88,8 @@ def _history(obs, t: int, n: int) -> np.ndarray:
 
 def kstep_errors(pm, obs, U, dt: float, N: int, qp=None, stride: int = 5, axes=None) -> dict:
     """Mean tip errors (N + 1,) of ``pm``'s k-step predictions along (obs, U): raw, offset-
-    corrected and hold, over the workspace ``axes`` (default all; the best start fits every
+    corrected and hold (obs (T + 1, n_obs): what the controller saw, the tip its first n_w
+    columns, ``EpisodeResult.observables``), over the workspace ``axes`` (default all; the best start fits every
     axis); and, with ``qp = (Qz, Ru, S)`` (scalar weights, the input scale
     S (n_u,) of the QP's variables u = u_c + S v), the median condition number of the
     condensed QP Hessian Qz G^T G + Ru S^2 over the horizon (G: the inputs' effect on
@@ -193,7 +194,7 @@ def main(argv=None) -> None:
             sol["at_bound"].append(float(np.mean(np.isclose(r.inputs, robot.u_low)
                                                   | np.isclose(r.inputs, robot.u_high))))
             for m, pm in models.items():
-                cl[m].append(kstep_errors(pm, r.observed, r.inputs, dt, N, qp, axes=axes))
+                cl[m].append(kstep_errors(pm, r.observables, r.inputs, dt, N, qp, axes=axes))
             targets += list(np.asarray(r.task(np.linspace(0.1, r.task.duration, 8)), float))
         p = preset(rb)
         delta = 0.5 * np.asarray(robot.u_high - robot.u_low) / 2

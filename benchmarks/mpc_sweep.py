@@ -116,19 +116,20 @@ GRID = {
     # one horizon: the earlier sweep's 5 and 10 steps were within 1.25x for every aSSM
     # variant; the Koopman MPC's best Ru lies four decades below the aSSM's
     "double_pendulum": dict(horizon=[10], Ru=[1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6],
-                            input_cost=COSTS),
-    # the trunk's rows are the only ones with the tip offset swept (the arms' rows all take
-    # it, issue 19): with it the aSSM variants' best Ru fell to 1e-6, so the grid reaches 1e-8
+                            input_cost=COSTS, tip_offset=[False, True]),
+    # every grid sweeps the tip offset (off, on); on the trunk with it the aSSM variants'
+    # best Ru fell to 1e-6, so the grid reaches 1e-8
     "trunk": dict(horizon=[2, 5], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS,
                   tip_offset=[False, True]),
     # the arms' grids reach 1e-8: at 1e-6 the aSSM and zeroth (short arm) and the first and
     # zeroth orders (long arm) chose the edge
-    "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS),
+    "short_arm": dict(horizon=[5, 10], Ru=[1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS,
+                      tip_offset=[False, True]),
     # the paper's 0.1 s horizon only: the long arm's episodes are the slowest; both
     # interpolations of its static SSMs (issue 26: over the workspace-wide probing, MIDW's
     # local weights and QPR's one quadratic differ most)
     "long_arm": dict(horizon=[5], Ru=[1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8], input_cost=COSTS,
-                     interpolation=["qpr", "midw"]),
+                     interpolation=["qpr", "midw"], tip_offset=[False, True]),
 }
 # the models that have an interpolation of static SSMs (the zeroth order is one SSM)
 INTERPOLATED = ("adiabatic", "first")
@@ -354,8 +355,8 @@ def main(argv=None) -> None:
     ap.add_argument("--tip-offset", choices=("off", "on"), nargs="+",
                     help="the grid's tip offsets (the cost sees the predicted tips shifted by "
                          "the observed tip's offset from the model's; docs/mpc.md): 'off', 'on' "
-                         "or both (default: GRID's, both on the trunk; elsewhere not swept, "
-                         "each model's free row's)")
+                         "or both (default: GRID's, both; Koopman runs 'off' only: its state "
+                         "holds the observed tip)")
     ap.add_argument("--observer", choices=("chart", "ekf", "mhe"), nargs="+",
                     help="also sweep the estimate of r0 (docs/mpc.md; 'chart' the model's own, "
                          "'ekf', 'mhe'; Koopman and TPWL have none to choose) (default: not "

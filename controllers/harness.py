@@ -33,7 +33,9 @@ class EpisodeResult:
         task_name: the name of the episode's task (``task.name``).
         task: the episode's task.
         t: sample times (n + 1,) [s], from 0.
-        tips: true tips (n + 1, w); observed: what the controller saw (n + 1, w).
+        tips: true tips (n + 1, w); observed: the observed (noisy) tips (n + 1, w).
+        observables: what the controller saw (n + 1, n_obs), ``info["observable"]``: the
+            observed tips on the trunk and the arms, the noisy phase space on the pendulum.
         targets: Gamma(t) (n + 1, w).
         inputs: the inputs the robot applied (n, n_u), physical units: the commanded
             ones after the robot's clip to its input box (``info["applied_input"]``).
@@ -61,6 +63,7 @@ class EpisodeResult:
     privileged: bool
     metrics: dict = field(default_factory=dict)
     physical: dict = field(default_factory=dict)
+    observables: np.ndarray | None = None
 
     @property
     def solve_ms(self) -> SolveTimes:
@@ -110,6 +113,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
         spec = EpisodeSpec.from_env(env, controller.privileged)
         controller.reset(spec)
         tips, observed, targets = [info["tip"]], [info["observed_tip"]], [info["target"]]
+        observables = [info["observable"]]
         times, inputs, solve = [info["time"]], [], []
         diverged, n_clipped = False, 0
         while True:
@@ -124,6 +128,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
                 break
             tips.append(info["tip"])
             observed.append(info["observed_tip"])
+            observables.append(info["observable"])
             targets.append(info["target"])
             times.append(info["time"])
             if terminated or truncated:
@@ -135,7 +140,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
             t=np.asarray(times), tips=np.asarray(tips), observed=np.asarray(observed),
             targets=np.asarray(targets), inputs=np.asarray(inputs), solve_s=np.asarray(solve),
             n_clipped=n_clipped, diverged=diverged, privileged=controller.privileged,
-            physical=dict(physical))
+            physical=dict(physical), observables=np.asarray(observables))
         result.metrics = {
             **metrics.tracking_metrics(result.t, result.tips, result.targets, unwrapped.task,
                                        unwrapped.tube_radius, unwrapped.robot.length_scale),

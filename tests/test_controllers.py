@@ -21,13 +21,14 @@ def test_quasi_static_pd_tracks_pendulum_track():
 
 
 def test_harness_record_and_timing():
-    calls = []
+    calls, seen = [], []
 
     class Slow(Controller):
         name = "slow"
 
         def act(self, obs, info):
             calls.append(info["time"])
+            seen.append(info["observable"])
             import time
             time.sleep(0.002)
             return np.zeros(self.spec.n_u)
@@ -39,6 +40,10 @@ def test_harness_record_and_timing():
     n = 30
     assert r.inputs.shape == (n, 2) and r.tips.shape == (n + 1, 2) and r.t.shape == (n + 1,)
     assert len(calls) == n and r.solve_ms.median >= 2.0
+    # what the controller saw: the pendulum's whole phase space, its tip part the observed tip
+    assert r.observables.shape == (n + 1, 4)
+    np.testing.assert_array_equal(r.observables[:n], np.asarray(seen))
+    np.testing.assert_array_equal(r.observables[:, :2], r.observed)
     np.testing.assert_allclose(r.targets, r.task(r.t))
     assert r.metrics["ise"] == pytest.approx(np.trapezoid(np.sum(r.targets ** 2, 1), r.t))
 

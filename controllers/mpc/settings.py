@@ -75,9 +75,10 @@ _TPWL_FREE = _s(horizon=2, Qz=1.0, Ru=1e-4, input_cost="total", tip_offset=True,
 
 TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
     # benchmarks/results/mpc_sweep_double_pendulum_free_summary.csv: horizon 10 x Ru {1e-1 ..
-    # 1e-6} x input cost {total, target}, seeds 101-105; median ISE [m^2 s] (IQR / median,
-    # seeds that can be left out without changing the choice): aSSM 0.0336 (0.48, 5/5),
-    # first 0.0355 (0.56, 5/5), zeroth 0.944 (0.03, 4/5), Koopman 8.7e-8 (5.1, 5/5). The
+    # 1e-6} x input cost {total, target} x tip offset {off, on}, seeds 101-105; median ISE
+    # [m^2 s] (IQR / median, seeds that can be left out without changing the choice): aSSM
+    # 0.0336 (0.48, 5/5), first 0.0355 (0.56, 5/5), zeroth 0.944 (0.03, 4/5), each without
+    # the offset (with it 0.0345, 0.0366, 0.972), Koopman 8.7e-8 (5.1, 5/5). The
     # 2D SSM moves the tip along one mode shape within a horizon, so the learned static map
     # carries the rest ("target"); the linear model's best Ru is three decades lower
     ("double_pendulum", "free", "tuned"): _row(
@@ -129,38 +130,35 @@ TABLE: dict[tuple[str, str, str], dict[str, ClosedLoop]] = {
                                        tpwl=True),
     ("trunk", "obstacles", "paper"): _paper(
         "trunk_5d", "midw", _s(horizon=5, Qz=1.0, Ru=1e-3, obstacle_mode="soft"), tpwl=True),
-    # benchmarks/results/mpc_sweep_short_arm_free_summary.csv (every row with the tip offset
-    # of issue 19, the aSSM and its first order with their B from the static gains,
-    # control="static"): horizon {5, 10} x Ru {1e-3 .. 1e-8} x input cost {total, target},
-    # seeds 101-105; median ISE [m^2 s] (IQR / median, seeds that can be left out without
-    # changing the choice): aSSM 0.000442 (0.66, 4/5), first 0.00454 (0.23, 3/5), zeroth
-    # 0.000777 (0.09, 1/5), Koopman 0.00371 (0.45, 5/5). The grid ended at 1e-6 before, where
-    # the aSSM (0.000503) and the zeroth order (0.000894) chose its edge. The sweep before (calibrated B, without the tip offset): aSSM 0.00134, first
-    # 0.0114, zeroth 0.0474 (horizon 5, Ru 1e-4), Koopman 0.00372
+    # benchmarks/results/mpc_sweep_short_arm_free_summary.csv (the aSSM and its first order
+    # with their B from the static gains, control="static"): horizon {5, 10} x Ru {1e-3 ..
+    # 1e-8} x input cost {total, target} x tip offset {off, on}, seeds 101-105; median ISE
+    # [m^2 s] (IQR / median, seeds that can be left out without changing the choice): aSSM
+    # 0.000442 (0.66, 4/5), first 0.00454 (0.23, 3/5), zeroth 0.000777 (0.09, 1/5), each with
+    # the tip offset (without it: 0.000454, 0.00483, 0.0494), Koopman 0.00371 (0.45, 5/5)
     ("short_arm", "free", "tuned"): _row(
         "short_arm_4d", "qpr",
         adiabatic=_s(horizon=5, Qz=10.0, Ru=1e-7, input_cost="total", tip_offset=True),
         first=_s(horizon=10, Qz=10.0, Ru=1e-5, input_cost="target", tip_offset=True),
         zeroth=_s(horizon=10, Qz=10.0, Ru=1e-7, input_cost="target", tip_offset=True),
-        koopman=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total", tip_offset=True)),
+        koopman=_s(horizon=5, Qz=10.0, Ru=1e-5, input_cost="total")),
     ("short_arm", "free", "paper"): _paper("short_arm_4d", "qpr", _s(horizon=5, Qz=10.0, Ru=0.8),
                                            koopman_Ru=1.5),
     # benchmarks/results/mpc_sweep_long_arm_free_summary.csv (the models with their B from
     # the static gains, control="static"): horizon 5 (the paper's 0.1 s) x Ru {1e-2 .. 1e-8}
-    # x input cost {total, target} x interpolation {qpr, midw} (aSSM, first order), seeds
-    # 101-105; median ISE [m^2 s] (IQR / median, seeds that can be left out without changing
-    # the choice): aSSM 0.00312 with QPR (1.4, 5/5), first 0.00916 with QPR at Ru 1e-7 (0.44),
-    # zeroth 12.4 (3.1, 2/5), Koopman 0.0156 (2.3, 5/5). The grid ended at 1e-6 before, where
-    # the first order (0.0112, MIDW) and the zeroth chose its edge. With the calibrated B
-    # (issue 26's models): aSSM 0.00755 (MIDW, Ru 1e-5), first 0.0158 (QPR, Ru 1e-5)
+    # x input cost {total, target} x interpolation {qpr, midw} (aSSM, first order) x tip
+    # offset {off, on}, seeds 101-105; median ISE [m^2 s] (IQR / median, seeds that can be
+    # left out without changing the choice): aSSM 0.00312 with QPR and the tip offset (1.4,
+    # 5/5; without it 0.273), first 0.00916 with QPR and the offset (0.44, 4/5; without it
+    # 0.481), zeroth 9.97 without the offset (2.0, 3/5; with it 12.4), Koopman 0.0156 (2.3, 5/5)
     ("long_arm", "free", "tuned"): {
         "adiabatic": ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-4,
                                                          input_cost="total", tip_offset=True)),
         "first": ClosedLoop("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=1e-7,
                                                      input_cost="total", tip_offset=True)),
         **_row("long_arm_4d", "midw",
-               zeroth=_s(horizon=5, Qz=100.0, Ru=1e-6, input_cost="target", tip_offset=True),
-               koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target", tip_offset=True))},
+               zeroth=_s(horizon=5, Qz=100.0, Ru=1e-5, input_cost="target"),
+               koopman=_s(horizon=5, Qz=100.0, Ru=1e-4, input_cost="target"))},
     ("long_arm", "free", "paper"): _paper("long_arm_4d", "qpr", _s(horizon=5, Qz=100.0, Ru=0.5),
                                           koopman_Ru=0.01),
 }
