@@ -1,8 +1,8 @@
 """The recorded sweep that chooses each MPC model's "tuned" settings, on training tasks only.
 
-    python benchmarks/mpc_sweep.py --robot double_pendulum   # 210 episodes, 12 min of one core
-    python benchmarks/mpc_sweep.py --robot short_arm         # 280 episodes, 14 min
-    python benchmarks/mpc_sweep.py --robot long_arm          # 175 episodes, 9 min
+    python benchmarks/mpc_sweep.py --robot double_pendulum   # 360 episodes, 16 min of one core
+    python benchmarks/mpc_sweep.py --robot short_arm         # 720 episodes, 24 min
+    python benchmarks/mpc_sweep.py --robot long_arm          # 700 episodes, 23 min
 
 The trunk (not run with this protocol yet: rerun after its physics changes), in this
 order, as its obstacles and planar sweeps start from each model's free row:
@@ -59,9 +59,10 @@ table before its obstacles and planar sweeps run.
 
 Cost (measured: ``episode_cpu_s``, each episode's CPU time summed; the wall time at
 ``--n-jobs 1`` on this project's 2-core machine, shared with other work, was 1.3-2.3x
-that): 3.0-3.4 s an episode on the pendulum and the arms, so a robot's whole free sweep
-(every model, the whole grid, 5 seeds) is 175-280 episodes and 9-14 min of one core
-(about half at ``--n-jobs 2`` on an idle machine). Episodes with a small Ru are the
+that): 2-3 s an episode on the pendulum and the arms, so a robot's whole free sweep
+(every model, the whole grid with the tip offset off and on, 5 seeds) is 360-720 episodes
+and 16-24 min of one core (about half at ``--n-jobs 2`` on an idle machine; the committed
+arms' and pendulum's CSVs merge runs of earlier grids with ``--rescore``). Episodes with a small Ru are the
 slowest (up to 20 s: more SCP iterations). The trunk's free grid (with the tip offset
 and Ru down to 1e-8) is 840 episodes (Koopman MPC runs the offset off only: its state holds
 the observed tip, and its 120 runs with it gave the same ISE to the bit); the 960 episodes
