@@ -238,7 +238,12 @@ def fit_starts(win: dict, Theta, mode: str, R0, iters: int = 20):
 
 def lm_fit(win: dict, Theta0, mode: str, R0, iters: int, lam: float = 1e-2):
     """Levenberg-Marquardt over Theta (d x p) and the start states R0 (K, d) jointly, the
-    start-state blocks eliminated by Schur complement. (Theta, R0, costs per iteration [m^2])."""
+    start-state blocks eliminated by Schur complement. (Theta, R0, costs per iteration [m^2]).
+
+    Written here, not taken from ``scipy.optimize.least_squares``: its LM (MINPACK) is dense,
+    so with K = 1603 windows it would form a 101,000 x 12,900 Jacobian (10 GB), and its
+    sparse trust-region method takes an iterative (LSMR) step; the block-arrow structure
+    gives the exact damped Gauss-Newton step from K solves of d x d and one of d p x d p."""
     Theta, R0 = Theta0.copy(), R0.copy()
     d, p = Theta.shape
     e, Jr, Jt = residuals(win, Theta, mode, R0)

@@ -2,6 +2,9 @@
 on training tasks only (issue 19, item 1).
 
     python benchmarks/model_vs_koopman.py                       # both arms, ~4 min on 1 core
+    python benchmarks/model_vs_koopman.py --robots short_arm long_arm double_pendulum
+        # benchmarks/results/model_vs_koopman.txt (~6 min; the pendulum's model observes its
+        # whole phase space: EpisodeResult.observables)
     python benchmarks/model_vs_koopman.py --robots short_arm --seeds 101 102 103
     python benchmarks/model_vs_koopman.py --robots trunk --family planar --seeds 101 102 103
 
