@@ -17,7 +17,7 @@ all of them (docs/mismatch.md: no K below 6 is within 10% everywhere; K = 3 is t
 default for cost).
 
     python benchmarks/mismatch_ranges.py --robots double_pendulum short_arm long_arm trunk \
-        --controllers assm-mpc koopman-mpc --seeds 101 102 --draws 6 --max-steps 500
+        --controllers assm-mpc koopman-mpc --seeds 101 102 --draws 6 --max-steps 500 --n-jobs 2
 """
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from joblib import Parallel, delayed
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -70,22 +71,21 @@ def main(argv=None) -> int:
     p.add_argument("--scales", type=float, nargs="+", default=[0.5, 1.0])
     p.add_argument("--max-steps", type=int, default=500)
     p.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/mismatch_ranges.json")
+    p.add_argument("--n-jobs", type=int, default=1, help="episodes run in parallel (default 1)")
     a = p.parse_args(argv)
-    results = []
     t0 = time.perf_counter()
-    for robot in a.robots:
-        for name in a.controllers:
-            for seed in a.seeds:
-                nominal = episode(name, robot, seed, None, None, a.max_steps)
-                for scale in a.scales:
-                    spec = {k: scale * v for k, v in RANGES[robot].items()}
-                    for k in range(a.draws):
-                        ise = episode(name, robot, seed, spec, (seed, k), a.max_steps)
-                        results.append({"robot": robot, "controller": name, "seed": seed,
-                                        "scale": scale, "draw": k, "nominal_ise": nominal,
-                                        "ise": ise, "ratio": ise / nominal})
-            print(f"{robot} {name} done at {time.perf_counter() - t0:.0f} s", file=sys.stderr,
-                  flush=True)
+    # every episode of the study, nominal ones with spec None; run in parallel, in order
+    cells = [(robot, name, seed) for robot in a.robots for name in a.controllers for seed in a.seeds]
+    jobs = [(robot, name, seed, None, None, None) for robot, name, seed in cells]
+    jobs += [(robot, name, seed, scale, {k: scale * v for k, v in RANGES[robot].items()}, (seed, k))
+             for robot, name, seed in cells for scale in a.scales for k in range(a.draws)]
+    ises = Parallel(n_jobs=a.n_jobs)(delayed(episode)(name, robot, seed, spec, draw, a.max_steps)
+                                     for robot, name, seed, _, spec, draw in jobs)
+    nominal = {job[:3]: ise for job, ise in zip(jobs, ises) if job[3] is None}
+    results = [{"robot": robot, "controller": name, "seed": seed, "scale": scale, "draw": draw[1],
+                "nominal_ise": nominal[robot, name, seed], "ise": ise,
+                "ratio": ise / nominal[robot, name, seed]}
+               for (robot, name, seed, scale, _, draw), ise in zip(jobs, ises) if scale is not None]
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps({"args": {k: (str(v) if isinstance(v, Path) else v)
                                           for k, v in vars(a).items()},
