@@ -75,7 +75,8 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     t0 = time.perf_counter()
     # every episode of the study, nominal ones with spec None; run in parallel, in order
-    cells = [(robot, name, seed) for robot in a.robots for name in a.controllers for seed in a.seeds]
+    cells = [(robot, name, seed)
+             for robot in a.robots for name in a.controllers for seed in a.seeds]
     jobs = [(robot, name, seed, None, None, None) for robot, name, seed in cells]
     jobs += [(robot, name, seed, scale, {k: scale * v for k, v in RANGES[robot].items()}, (seed, k))
              for robot, name, seed in cells for scale in a.scales for k in range(a.draws)]

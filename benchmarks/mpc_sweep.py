@@ -4,8 +4,8 @@
     python benchmarks/mpc_sweep.py --robot short_arm         # 720 episodes, 24 min
     python benchmarks/mpc_sweep.py --robot long_arm          # 700 episodes, 23 min
 
-The trunk (not run with this protocol yet: rerun after its physics changes), in this
-order, as its obstacles and planar sweeps start from each model's free row:
+The trunk (rerun after its physics changes), in this order, as its obstacles and planar
+sweeps start from each model's free row:
 
     python benchmarks/mpc_sweep.py --robot trunk --models tpwl --seeds 101 --Ru 1e-5 --out t.csv
         # TPWL's cost first: its two episodes (horizons 2 and 5)
@@ -62,8 +62,8 @@ Cost (measured: ``episode_cpu_s``, each episode's CPU time summed; the wall time
 that): 2-3 s an episode on the pendulum and the arms, so a robot's whole free sweep
 (every model, the whole grid with the tip offset off and on, 5 seeds) is 360-720 episodes
 and 16-24 min of one core (about half at ``--n-jobs 2`` on an idle machine; the committed
-arms' and pendulum's CSVs merge runs of earlier grids with ``--rescore``). Episodes with a small Ru are the
-slowest (up to 20 s: more SCP iterations). The trunk's free grid (with the tip offset
+arms' and pendulum's CSVs merge runs of earlier grids with ``--rescore``). Episodes with a
+small Ru are the slowest (up to 20 s: more SCP iterations). The trunk's free grid (with the tip offset
 and Ru down to 1e-8) is 840 episodes (Koopman MPC runs the offset off only: its state holds
 the observed tip, and its 120 runs with it gave the same ISE to the bit); the 960 episodes
 of the committed run took 1811 s of episode CPU (30 min of one core; 1.2 s an
