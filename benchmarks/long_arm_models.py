@@ -133,6 +133,15 @@ def window_errors(pm, obs, U, dt: float, N: int, M: int, stride: int = 5) -> tup
     return float(np.median(fits)), float(np.mean(errs))
 
 
+def check_args(ap, data: str, seeds) -> None:
+    """Refuse (``ap.error``) test seeds 200-209 among ``seeds`` and a missing probing file."""
+    if set(seeds) & set(range(200, 210)):
+        ap.error("seeds 200-209 are the test set")
+    if not Path(data).is_file():
+        ap.error(f"{data} not found; probe it first: python -m controllers.ssm.probe long_arm "
+                 f"-o {data} --seed 0")
+
+
 def simulator_pairs(robot) -> list[complex]:
     """The rest state's first and second bending pairs [1/s] (benchmarks/arm_modes.py)."""
     lam, _, _ = modes(pulse_responses(robot, np.zeros(robot.n_u), 0.02, 8.0), robot.dt)
@@ -182,11 +191,7 @@ def main(argv=None) -> int:
     ap.add_argument("--observer-window", type=int, default=None,
                     help="steps of the moving-horizon observer's window (default: the row's)")
     args = ap.parse_args(argv)
-    if set(args.closed_loop + args.best_start) & set(range(200, 210)):
-        ap.error("seeds 200-209 are the test set")
-    if not Path(args.data).is_file():
-        ap.error(f"{args.data} not found; probe it first: python -m controllers.ssm.probe long_arm "
-                 f"-o {args.data} --seed 0")
+    check_args(ap, args.data, args.closed_loop + args.best_start)
     data = load_dataset(args.data)
     robot = make_robot("long_arm")
     ref = simulator_pairs(robot)

@@ -48,20 +48,19 @@ HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]
 
 import numpy as np  # noqa: E402
-from long_arm_models import MODELS  # noqa: E402
+from long_arm_models import MODELS, check_args  # noqa: E402
+from long_arm_pem import record_runs  # noqa: E402
 from model_vs_koopman import _history  # noqa: E402
 
 import assm_gym  # noqa: E402,F401
-from assm_gym.robots import make_robot  # noqa: E402
 from baselines.koopman import load_koopman  # noqa: E402
 from controllers import load_pretrained, run_episode  # noqa: E402
-from controllers.assm_mpc import ASSMMPC, SSMPlanningModel  # noqa: E402
+from controllers.assm_mpc import SSMPlanningModel  # noqa: E402
 from controllers.cli import at_least  # noqa: E402
 from controllers.mpc import MPC, closed_loop  # noqa: E402
 from controllers.mpc.model import fit_start, tips_along  # noqa: E402
 from controllers.ssm import load_dataset  # noqa: E402
 from controllers.ssm.learning import learn  # noqa: E402
-from controllers.ssm.validate import controlled_test_run  # noqa: E402
 
 ENV = "assm_gym/LongArm-Random-v0"
 N = 5                                   # the long arm row's horizon [steps]
@@ -91,7 +90,8 @@ def past_inputs(U, t: int, lags: int, n_u: int) -> np.ndarray:
 
 
 def windows(pm, obs, U, dt: float, lags: int, stride: int) -> dict:
-    """Per window start t: features x, chart r_c, best start r*, and what scores them."""
+    """Per window start t: the local model the MPC would plan with (``loc``), the features x,
+    the chart's state r_c and the best start r*."""
     m = pm.ssm
     rec = collections.defaultdict(list)
     for t in range(0, len(U) - N, stride):
@@ -99,19 +99,20 @@ def windows(pm, obs, U, dt: float, lags: int, stride: int) -> dict:
         Z = obs[t:t + N + 1, :pm.n_w]
         rs, _ = fit_start(loc, r_c, U[t:t + N], Z, dt)
         rec["t"].append(t)
+        rec["loc"].append(loc)
         rec["x"].append(features(m, _history(obs, t, pm.n_history), past_inputs(U, t, lags, U.shape[1]), loc))
         rec["rc"].append(r_c)
         rec["rstar"].append(rs[0])
-    return {k: np.asarray(v) for k, v in rec.items()}
+    return {k: (v if k == "loc" else np.asarray(v)) for k, v in rec.items()}
 
 
-def k_errors(pm, obs, U, dt: float, ts, R0) -> tuple[float, float]:
-    """Mean tip error N steps on from the starts R0 at the steps ts: raw, offset-corrected [m]."""
+def k_errors(locs, obs, U, dt: float, ts, R0, n_w: int) -> tuple[float, float]:
+    """Mean tip error N steps on from the starts R0 at the steps ts under the local models
+    locs (one per start): raw, offset-corrected [m]."""
     raw, corr = [], []
-    for t, r0 in zip(ts, R0):
-        loc, _ = pm.localise(_history(obs, t, pm.n_history), None)
+    for loc, t, r0 in zip(locs, ts, R0):
         _, z = tips_along(loc, r0, U[t:t + N], dt)
-        zt = obs[t:t + N + 1, :pm.n_w]
+        zt = obs[t:t + N + 1, :n_w]
         e = np.linalg.norm(z[-1] - zt[-1])
         ec = np.linalg.norm(z[-1] - z[0] + zt[0] - zt[-1])
         raw.append(e if np.isfinite(e) else 1e3)
@@ -121,8 +122,8 @@ def k_errors(pm, obs, U, dt: float, ts, R0) -> tuple[float, float]:
 
 def own_errors(pm, obs, U, dt: float, ts) -> tuple[float, float]:
     """The same errors with a model's own localisation (Koopman, the shipped 4D)."""
-    R0 = [pm.localise(_history(obs, t, pm.n_history), None)[1] for t in ts]
-    return k_errors(pm, obs, U, dt, ts, R0)
+    locs, R0 = zip(*(pm.localise(_history(obs, t, pm.n_history), None) for t in ts))
+    return k_errors(locs, obs, U, dt, ts, R0, pm.n_w)
 
 
 def ridge(X, Y, lam: float) -> np.ndarray:
@@ -138,12 +139,12 @@ def ridge(X, Y, lam: float) -> np.ndarray:
     return K
 
 
-def tip_jacobians(pm, obs, U, dt: float, ts, R0, h: float = 1e-6):
-    """Per window: the tips over the window from R0 (N + 1) n_w flattened, the recorded ones,
-    and their Jacobian in the start state (finite differences) ((N + 1) n_w, d)."""
+def tip_jacobians(locs, obs, U, dt: float, ts, R0, n_w: int, h: float = 1e-6):
+    """Per window: the tips over the window from R0 under its local model, (N + 1) n_w
+    flattened, the recorded ones, and their Jacobian in the start state (finite
+    differences) ((N + 1) n_w, d)."""
     Zs, Zt, Js = [], [], []
-    for t, r0 in zip(ts, R0):
-        loc, _ = pm.localise(_history(obs, t, pm.n_history), None)
+    for loc, t, r0 in zip(locs, ts, R0):
         z0 = tips_along(loc, r0, U[t:t + N], dt)[1].reshape(-1)
         J = np.empty((z0.size, r0.size))
         for i in range(r0.size):
@@ -151,7 +152,7 @@ def tip_jacobians(pm, obs, U, dt: float, ts, R0, h: float = 1e-6):
             dr[i] = h * max(1.0, abs(r0[i]))
             J[:, i] = (tips_along(loc, r0 + dr, U[t:t + N], dt)[1].reshape(-1) - z0) / dr[i]
         Zs.append(z0)
-        Zt.append(obs[t:t + N + 1, :pm.n_w].reshape(-1))
+        Zt.append(obs[t:t + N + 1, :n_w].reshape(-1))
         Js.append(J)
     return np.asarray(Zs), np.asarray(Zt), np.asarray(Js)
 
@@ -224,11 +225,7 @@ def main(argv=None) -> int:
     ap.add_argument("--closed-loop", type=int, nargs="*", default=[], metavar="SEED",
                     help="training seeds of LongArm-Random-v0 for the 8D MPC with the observer")
     args = ap.parse_args(argv)
-    if set(args.closed_loop) & set(range(200, 210)):
-        ap.error("seeds 200-209 are the test set")
-    if not Path(args.data).is_file():
-        ap.error(f"{args.data} not found; probe it first: python -m controllers.ssm.probe "
-                 f"long_arm -o {args.data} --seed 0")
+    check_args(ap, args.data, args.closed_loop)
     t0 = time.time()
     row = closed_loop("long_arm")
     model = learn(load_dataset(args.data), ["adiabatic"], [row.interpolation],
@@ -236,17 +233,10 @@ def main(argv=None) -> int:
     pm = SSMPlanningModel(model)
     say(f"== 8D spectral model learned ({time.time() - t0:.0f} s); delay span "
         f"{model.delay_span} steps, input lags {args.input_lags}")
-    robot = make_robot("long_arm")
-    dt = robot.dt
-    runs = {}
-    for s in (7, 8):
-        r = controlled_test_run(robot, 8.0, 10.0, 0.1, seed=s)
-        runs[f"fast{s}"] = (np.asarray(r.obs), np.asarray(r.u))
+    recorded = record_runs(row)
+    runs = {k: (obs, U) for k, (obs, U, _) in recorded.items()}
+    dt = recorded["cl101"][2]
     shipped = load_pretrained(row.recipe, "adiabatic", row.interpolation)
-    for s in (101, 102, 103):
-        r = run_episode(ASSMMPC(shipped, row.settings), ENV, seed=s)
-        runs[f"cl{s}"] = (np.asarray(r.observables), np.asarray(r.inputs))
-        say(f"shipped aSSM MPC, seed {s}: ISE {r.metrics['ise']:.4g}")
     win = {}
     for k, (obs, U) in runs.items():
         t1 = time.time()
@@ -261,34 +251,36 @@ def main(argv=None) -> int:
     def observed(K, k):
         return win[k]["rc"] + win[k]["x"] @ K
 
-    # the ridge weight: fit on cl101 + fast7, score on cl102 (training runs only)
-    Xa, Ya = stack(("cl101", "fast7"))
-    val = {}
-    for lam in RIDGES:
-        K = ridge(Xa, Ya, lam)
-        obs, U = runs["cl102"]
-        val[lam] = k_errors(pm, obs, U, dt, win["cl102"]["t"], observed(K, "cl102"))[1]
-        say(f"ridge {lam:g}: cl102 offset-corrected k=5 {1e3 * val[lam]:.3f} mm")
-    lam = min(val, key=val.get)
-    K = ridge(*stack(FIT_RUNS), lam)
-    # the observer fitted in tip space: two Gauss-Newton passes, linearised about r_c, then
-    # about the first pass's estimate (the ridge weight chosen as above, on cl102)
+    def score(K, k):
+        """Offset-corrected k = 5 error of the observer K on run k [m]."""
+        obs, U = runs[k]
+        return k_errors(win[k]["loc"], obs, U, dt, win[k]["t"], observed(K, k), pm.n_w)[1]
+
+    def choose_ridge(fit, label):
+        """The ridge weight of fit(keys, lam) -> K: fitted on cl101 + fast7, scored on cl102
+        (training runs only); (weight, its score)."""
+        val = {}
+        for lam in RIDGES:
+            val[lam] = score(fit(("cl101", "fast7"), lam), "cl102")
+            say(f"{label}ridge {lam:g}: cl102 offset-corrected k=5 {1e3 * val[lam]:.3f} mm")
+        lam = min(val, key=val.get)
+        return lam, val[lam]
+
     def tip_parts(keys, Kl):
         out = []
         for k in keys:
             obs, U = runs[k]
             rl = win[k]["rc"] if Kl is None else observed(Kl, k)
-            zl, zt, J = tip_jacobians(pm, obs, U, dt, win[k]["t"], rl)
+            zl, zt, J = tip_jacobians(win[k]["loc"], obs, U, dt, win[k]["t"], rl, pm.n_w)
             out.append((win[k]["x"], win[k]["rc"], rl, zl, zt, J))
         return out
+
+    lam, val = choose_ridge(lambda keys, lam: ridge(*stack(keys), lam), "")
+    K = ridge(*stack(FIT_RUNS), lam)
+    # the observer fitted in tip space: two Gauss-Newton passes, linearised about r_c, then
+    # about the first pass's estimate (the ridge weight chosen as above, on cl102)
     t1 = time.time()
-    val_t = {}
-    for lam_t in RIDGES:
-        Kt = tip_fit(tip_parts(("cl101", "fast7"), None), lam_t)
-        obs, U = runs["cl102"]
-        val_t[lam_t] = k_errors(pm, obs, U, dt, win["cl102"]["t"], observed(Kt, "cl102"))[1]
-        say(f"tip-space ridge {lam_t:g}: cl102 offset-corrected k=5 {1e3 * val_t[lam_t]:.3f} mm")
-    lam_t = min(val_t, key=val_t.get)
+    lam_t, val_t = choose_ridge(lambda keys, lam: tip_fit(tip_parts(keys, None), lam), "tip-space ")
     Kt = tip_fit(tip_parts(FIT_RUNS, None), lam_t)
     Kt = tip_fit(tip_parts(FIT_RUNS, Kt), lam_t)
     say(f"tip-space observer fitted ({time.time() - t1:.0f} s)")
@@ -299,17 +291,18 @@ def main(argv=None) -> int:
         obs, U = runs[k]
         ts = win[k]["t"]
         for name, Kx in (("observer", K), ("tip_observer", Kt)):
-            e, ec = k_errors(pm, obs, U, dt, ts, observed(Kx, k))
+            e, ec = k_errors(win[k]["loc"], obs, U, dt, ts, observed(Kx, k), pm.n_w)
             say(f" fitting run {k:>6s} {name:>12s}: {1e3 * e:9.3f} / {1e3 * ec:9.3f} mm")
             heads += [f"{name}_k5c_{k}_in_sample_mm={1e3 * ec:.4g}"]
     say("== held-out k = 5 tip error [mm], raw / offset-corrected")
     for k in HELD_OUT:
         obs, U = runs[k]
         ts = win[k]["t"]
-        res = {"chart": k_errors(pm, obs, U, dt, ts, win[k]["rc"]),
-               "observer": k_errors(pm, obs, U, dt, ts, observed(K, k)),
-               "tip_observer": k_errors(pm, obs, U, dt, ts, observed(Kt, k)),
-               "best": k_errors(pm, obs, U, dt, ts, win[k]["rstar"]),
+        locs = win[k]["loc"]
+        res = {"chart": k_errors(locs, obs, U, dt, ts, win[k]["rc"], pm.n_w),
+               "observer": k_errors(locs, obs, U, dt, ts, observed(K, k), pm.n_w),
+               "tip_observer": k_errors(locs, obs, U, dt, ts, observed(Kt, k), pm.n_w),
+               "best": k_errors(locs, obs, U, dt, ts, win[k]["rstar"], pm.n_w),
                "koopman": own_errors(koop, obs, U, dt, ts),
                "shipped4d": own_errors(four, obs, U, dt, ts)}
         for name, (e, ec) in res.items():
@@ -317,7 +310,7 @@ def main(argv=None) -> int:
             heads += [f"{name}_k5_{k}_mm={1e3 * e:.4g}", f"{name}_k5c_{k}_mm={1e3 * ec:.4g}"]
     for seed in args.closed_loop:
         t1 = time.time()
-        mpc = ObserverMPC(LearnedObserver(model, Kt if val_t[lam_t] < val[lam] else K,
+        mpc = ObserverMPC(LearnedObserver(model, Kt if val_t < val else K,
                                           args.input_lags), row.settings,
                           name="assm-mpc-8d-observer")
         r = run_episode(mpc, ENV, seed=seed)

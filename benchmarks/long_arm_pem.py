@@ -61,7 +61,7 @@ HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]
 
 import numpy as np
-from long_arm_models import MODELS, window_errors
+from long_arm_models import MODELS, check_args, window_errors
 from model_vs_koopman import _history, kstep_errors
 
 import assm_gym  # noqa: F401
@@ -420,11 +420,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, metavar="DIR",
                     help="where the model files and corrections go (default: a temporary directory)")
     args = ap.parse_args(argv)
-    if set(args.closed_loop) & set(range(200, 210)):
-        ap.error("seeds 200-209 are the test set")
-    if not Path(args.data).is_file():
-        ap.error(f"{args.data} not found; probe it first: python -m controllers.ssm.probe long_arm "
-                 f"-o {args.data} --seed 0")
+    check_args(ap, args.data, args.closed_loop)
     modes = [m for m in MODES if m in args.modes]
     fitted = ["shared"] + [m for m in modes if m != "shared"]       # shared: the others' start
     t_start = time.time()
