@@ -30,7 +30,18 @@ from .mismatch import DRAWS as MISMATCH_DRAWS
 from .mismatch import jobs as mismatch_jobs_of, nominal_jobs as mismatch_nominal_jobs
 from .outputs import MARKER, build_outputs, write_folder
 
-OUTPUT = Path(__file__).resolve().parent / "output"
+
+
+def output_root(package_dir: Path = Path(__file__).resolve().parent) -> Path:
+    """Where runs write by default: ``leaderboard/output/`` in a source checkout (git
+    ignores it), ``./leaderboard-output/`` in the working folder where the package is
+    installed (a run writes nothing into site-packages)."""
+    if (package_dir.parent / "pyproject.toml").is_file():
+        return package_dir / "output"
+    return Path.cwd() / "leaderboard-output"
+
+
+OUTPUT = output_root()
 CACHE = OUTPUT / "cache"
 
 
@@ -80,11 +91,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="the Dask scheduler's address (e.g. tcp://host:8786), with --backend "
                         "dask (default: none)")
     p.add_argument("--out", type=Path,
-                   help="output folder, replaced as a whole (default: leaderboard/output/MODE "
-                        "of the package; MODE-yours for a run with entries of your own, so "
-                        "that it leaves the mode's board as it is)")
+                   help=f"output folder, replaced as a whole (default: {OUTPUT}/MODE; "
+                        "MODE-yours for a run with entries of your own, so that it leaves "
+                        "the mode's board as it is)")
     p.add_argument("--cache", type=Path, default=CACHE,
-                   help="episode cache folder (default: leaderboard/output/cache of the package)")
+                   help=f"episode cache folder (default: {CACHE})")
     p.add_argument("--retry-failed", action="store_true",
                    help="run again the stored episodes that failed (status failed or diverged)")
     p.add_argument("--rtol", type=float, default=reference.DEFAULT_RTOL,

@@ -48,11 +48,12 @@ noise: "none" and "paper": the paper's feedback-noise bound per env
   ({', '.join(f"{k.split('/')[-1]} {v:g}" for k, v in NOISE.items())}, workspace units;
   the env widens the tube by the bound); "paper" runs only on those envs.
 
-outputs (OUT, default leaderboard/output/MODE/, MODE one of {', '.join(MODES)} or
-  custom; untracked): the whole set is drawn in memory, written into a temporary
-  sibling folder and renamed into place after the grid has finished, so an interrupt
-  never mixes two runs (OUT is replaced as a whole: it must be new, empty or an earlier
-  output)
+outputs (OUT, default leaderboard/output/MODE/ in a source checkout, untracked;
+  ./leaderboard-output/MODE/ where the package is pip-installed; MODE one of
+  {', '.join(MODES)} or custom, MODE-yours with entries of your own):
+  the whole set is drawn in memory, written into a temporary sibling folder and
+  renamed into place after the grid has finished, so an interrupt never mixes two runs
+  (OUT is replaced as a whole: it must be new, empty or an earlier output)
   episodes.csv      one row per episode (metrics of the harness, relative ISE against
                     the aSSM MPC and zero input, status and error)
   leaderboard.csv   per (env, noise, controller): median, q25, q75 over seeds
@@ -77,12 +78,13 @@ reference: leaderboard/reference/quick/ and full/ are the committed output sets 
       assm-leaderboard --quick --n-jobs 2 --update-reference   (from the cache: seconds)
 
 cache: every finished episode is stored in --cache (default leaderboard/output/cache/,
-  shared by every mode) under a key of (entry, env id, seed, noise, --max-steps,
-  --step-time-limit, code version, model files; for your own entries also their source
-  files or package version and settings); a rerun skips stored episodes and an
-  interrupted run (Ctrl-C) resumes. Failed episodes are stored too (status column:
-  failed or diverged, with the message); --retry-failed runs them again, --rerun-own
-  runs your own entries again (after changing a data file they read). Exit status 1:
+  or ./leaderboard-output/cache/ where pip-installed; shared by every mode) under a key
+  of (entry, env id, seed, noise, --max-steps, --step-time-limit, code version, model
+  files; for your own entries also their source files or package version and
+  settings); a rerun skips stored episodes and an interrupted run (Ctrl-C) resumes.
+  Failed episodes are stored too (status column: failed or diverged, with the
+  message); --retry-failed runs them again, --rerun-own runs your own entries again
+  (after changing a data file they read). Exit status 1:
   some episodes of this run failed (every table is still written).
 
 kernels: before the local workers start, the numba kernels of the robots and of the aSSM

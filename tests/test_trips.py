@@ -128,3 +128,19 @@ def test_pendulum_only_grids_prepare_no_kernels(capsys):
     from leaderboard.kernels import compile_kernels
     job = Job(ENTRIES["zero-input"], "assm_gym/DoublePendulum-Track-v0", 0, "none", 0.0)
     assert compile_kernels([job]) == 0.0 and "kernels" not in capsys.readouterr().err
+
+
+def test_an_installed_package_writes_its_runs_in_the_working_folder(tmp_path, monkeypatch):
+    """In a source checkout runs go to the git-ignored leaderboard/output/; where the
+    package was pip-installed (no pyproject.toml beside it) to ./leaderboard-output/, so
+    nothing is written into site-packages."""
+    from leaderboard import cli
+    checkout = tmp_path / "repo" / "leaderboard"
+    checkout.mkdir(parents=True)
+    (checkout.parent / "pyproject.toml").write_text("")
+    installed = tmp_path / "site-packages" / "leaderboard"
+    installed.mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    assert cli.output_root(checkout) == checkout / "output"
+    assert cli.output_root(installed) == tmp_path / "leaderboard-output"
+    assert cli.OUTPUT == cli.output_root() and cli.CACHE == cli.OUTPUT / "cache"
