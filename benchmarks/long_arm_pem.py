@@ -5,6 +5,7 @@ prediction error, the start states fitted jointly: held-out errors and closed lo
     python benchmarks/long_arm_pem.py                      # ~20 min on 1 core (12 of them closed loops)
     python benchmarks/long_arm_pem.py --closed-loop        # no closed loops: ~8 min
     python benchmarks/long_arm_pem.py --modes shared affine --out "$HOME/pem_models"   # affine: ~6 min more (+ its closed loops)
+    python benchmarks/long_arm_pem.py --modes shared --dagger 3 --observers chart    # data from its own loops
 
 Steps:
 
@@ -34,17 +35,23 @@ Steps:
    [mm];
 5. the aSSM MPC with each refitted model on ``LongArm-Random-v0`` at the ``--closed-loop``
    training seeds, with the row's settings and each of ``--observers`` (``chart`` is the
-   row's own) [ISE, m^2 s]; ``--orig-closed-loop`` runs the model before the refit too.
+   row's own) [ISE, m^2 s]; ``--orig-closed-loop`` runs the model before the refit too;
+6. with ``--dagger K``, K rounds of data taken with the refitted model in the loop (DAgger-
+   style): its MPC on seeds 101 and 102 for ``--dagger-steps`` steps, those windows added to
+   the fitting set, the shared correction refitted from the last; each round's model
+   (``dagger<k>``) is scored and run in closed loop as the modes are.
 
 The model files (``model8d_<orig|mode>.npz``) and the corrections (``theta_<mode>.npy``)
-are written to ``--out`` (default: a temporary directory, removed at the end).
+are written to ``--out`` (default: a temporary directory, removed at the end), each DAgger
+round's in ``dagger<k>/``.
 
 Ends with ``name=value`` lines: ``<mode>_fit_cost_before`` and ``<mode>_fit_cost`` (half the
 summed squared tip error over the fitting windows [m^2]), ``<mode>_fit_kN_mm`` (their mean
 k = N error after the fit), ``<model>_best<N>_<run>_mm`` and ``<model>_window5_<run>_mm`` for
 the models orig, the modes and koopman on the runs cl103 and fast8,
 ``<mode>_best5_<run>_over_koopman``, and with closed loops ``<mode>_ise_<seed>_<observer>``
-(inf where it diverged; ``orig_ise_...`` with ``--orig-closed-loop``).
+(inf where it diverged; ``orig_ise_...`` with ``--orig-closed-loop``); each DAgger round's
+figures under the name ``dagger<k>``, as a mode's.
 """
 from __future__ import annotations
 
@@ -383,6 +390,30 @@ def record_runs(row) -> dict:
     return runs
 
 
+def dagger(args, row, m, win: dict, shared: dict, orig_path: Path, out: Path, runs: dict) -> dict:
+    """DAgger-style rounds: the shared model's MPC on the fitting seeds records its own
+    closed loops (the first ``--dagger-steps`` steps), their windows join the fitting set and
+    the shared correction is refitted from the last one. Round name -> fit_mode's dict."""
+    rounds, f = {}, shared
+    for k in range(1, args.dagger + 1):
+        ws = [win]
+        for seed in (101, 102):
+            t0 = time.time()
+            r = run_episode(ASSMMPC(load_model(f["path"]), row.settings), ENV, seed=seed,
+                            env_kwargs={"max_episode_steps": args.dagger_steps})
+            obs, U = np.asarray(r.observables), np.asarray(r.inputs)
+            runs[f"own{k}_{seed}"] = (obs, U, m.dt_)
+            ws.append(make_windows(m, obs, U, args.fit_horizon, args.stride))
+            say(f"-- dagger round {k}: own loop seed {seed}, {len(U)} steps, ISE {r.metrics['ise']:.4g} "
+                f"diverged {r.diverged}, {len(ws[-1]['starts'])} windows ({time.time() - t0:.0f} s)")
+        win = concat_windows(ws)
+        sub = out / f"dagger{k}"
+        sub.mkdir(exist_ok=True)
+        say(f"-- dagger round {k}: shared refit on {len(win['starts'])} windows, from the last Theta")
+        f = rounds[f"dagger{k}"] = fit_mode("shared", m, win, f["Theta"], args.iters, orig_path, sub)
+    return rounds
+
+
 def score(name: str, pm, runs: dict) -> dict:
     """Best-start k = N errors (N in HORIZONS) and the window forecast (M = 5, N = 5) [m] on
     the held-out runs."""
@@ -417,6 +448,14 @@ def main(argv=None) -> int:
                     help="the closed loops' observers (default: chart mhe; chart is the row's)")
     ap.add_argument("--orig-closed-loop", action="store_true",
                     help="also the closed loops of the model before the refit (default off)")
+    ap.add_argument("--dagger", type=at_least(0), default=0, metavar="K",
+                    help="rounds of data from the refitted model's own closed loops (DAgger-style): "
+                         "each runs the shared model's MPC on the fitting seeds 101 and 102 for "
+                         "--dagger-steps steps, adds those windows to the fit, refits the shared "
+                         "correction and scores it again (default 0)")
+    ap.add_argument("--dagger-steps", type=at_least(10), default=250, metavar="N",
+                    help="control steps of each own closed loop a DAgger round records (default "
+                         "250: the first 5 s; 5000: whole episodes)")
     ap.add_argument("--out", default=None, metavar="DIR",
                     help="where the model files and corrections go (default: a temporary directory)")
     args = ap.parse_args(argv)
@@ -461,16 +500,21 @@ def main(argv=None) -> int:
             say(f"-- {mode} ({start}" + ("; the others' start" if mode not in modes else "") + ")")
             fits[mode] = fit_mode(mode, m, win, Theta0, args.iters, orig_path, out)
 
+        rounds = dagger(args, row, m, win, fits["shared"], orig_path, out, runs) if args.dagger else {}
+
         say("== held-out scores [mm]")
         scores = {"orig": score("orig", SSMPlanningModel(load_model(orig_path)), runs)}
         for mode in modes:
             scores[mode] = score(mode, SSMPlanningModel(load_model(fits[mode]["path"])), runs)
+        for name, f in rounds.items():
+            scores[name] = score(name, SSMPlanningModel(load_model(f["path"])), runs)
         scores["koopman"] = score("koopman", load_koopman("long_arm"), runs)
 
         ise = {}
         if args.closed_loop:
             say(f"== closed loops on {ENV} [ISE]")
-            paths = ([("orig", orig_path)] if args.orig_closed_loop else []) + [(k, fits[k]["path"]) for k in modes]
+            paths = (([("orig", orig_path)] if args.orig_closed_loop else [])
+                     + [(k, fits[k]["path"]) for k in modes] + [(k, f["path"]) for k, f in rounds.items()])
             for name, path in paths:
                 for seed in args.closed_loop:
                     for obs in args.observers:
@@ -489,23 +533,21 @@ def main(argv=None) -> int:
         for name, s in scores.items():
             say(f" {rk:>6s} {name:>8s} " + " / ".join(f"{1e3 * s[rk][f'best{N}']:.4g}" for N in HORIZONS)
                 + f"   win {1e3 * s[rk]['window5']:.4g}")
-    for mode in fitted:
-        f = fits[mode]
+    for mode, f in [*((m_, fits[m_]) for m_ in fitted), *rounds.items()]:
         say(f" fit {mode:>8s}: cost {f['cost0']:.6e} -> {f['cost']:.6e} [m^2], k=N {1e3 * f['endpoint']:.4f} mm")
     for (name, seed, obs), v in ise.items():
         say(f" closed loop {name:>8s} seed {seed} {obs:>5s}: ISE {v:.5g}")
     say(f"(total {time.time() - t_start:.0f} s)")
 
     heads = []
-    for mode in modes:
-        f = fits[mode]
+    for mode, f in [*((m_, fits[m_]) for m_ in modes), *rounds.items()]:
         heads += [f"{mode}_fit_cost_before={f['cost0']:.7g}", f"{mode}_fit_cost={f['cost']:.7g}",
                   f"{mode}_fit_kN_mm={1e3 * f['endpoint']:.5g}"]
     for name, s in scores.items():
         for rk in HELD_OUT:
             heads += [f"{name}_best{N}_{rk}_mm={1e3 * s[rk][f'best{N}']:.4g}" for N in HORIZONS]
             heads.append(f"{name}_window5_{rk}_mm={1e3 * s[rk]['window5']:.4g}")
-    for mode in modes:
+    for mode in [*modes, *rounds]:
         heads += [f"{mode}_best5_{rk}_over_koopman={scores[mode][rk]['best5'] / scores['koopman'][rk]['best5']:.4g}"
                   for rk in HELD_OUT]
     heads += [f"{name}_ise_{seed}_{obs}={v:.5g}" for (name, seed, obs), v in ise.items()]
