@@ -67,3 +67,31 @@ def test_quasi_static_pd_uses_the_robots_static_jacobian(monkeypatch):
     res = run_episode(QuasiStaticPD(newton_iters=1, robots=None), "assm_gym/Trunk-Figure8-v0",
                       seed=0, env_kwargs={"task_kwargs": {"period": 0.05}})
     assert len(calls) == len(res.inputs) and not res.diverged     # one per control step
+
+
+def test_a_first_compile_is_announced_once_and_a_cached_kernel_is_not(tmp_path, monkeypatch,
+                                                                      capsys):
+    """A kernel module never compiled on this install gets the note (a first gym.make of a
+    soft robot would otherwise seem to hang); once its kernel is in numba's disk cache, a
+    new process (here: a fresh import of the module) gets none."""
+    import importlib
+    import sys
+
+    from assm_gym.robots import first_compile
+
+    (tmp_path / "kern_mod.py").write_text(
+        "import numba\n\n@numba.njit(cache=True)\ndef twice(x):\n    return 2.0 * x\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(first_compile, "_NOTED", set())
+    mod = importlib.import_module("kern_mod")
+    assert first_compile.has_cached_kernel(mod) is False
+    assert first_compile.note_first_compile("toy", mod) is True
+    assert "compiling the toy robot's numba kernels" in capsys.readouterr().err
+    assert first_compile.note_first_compile("toy", mod) is False        # once per process
+    assert mod.twice(1.5) == 3.0                                         # compiles and caches
+    del sys.modules["kern_mod"]
+    fresh = importlib.import_module("kern_mod")
+    assert first_compile.has_cached_kernel(fresh) is True
+    assert first_compile.note_first_compile("toy again", fresh) is False
+    assert capsys.readouterr().err == ""
+    assert first_compile.has_cached_kernel(np) is None                   # no numba kernel
