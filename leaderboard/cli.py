@@ -31,7 +31,6 @@ from .mismatch import jobs as mismatch_jobs_of, nominal_jobs as mismatch_nominal
 from .outputs import MARKER, build_outputs, write_folder
 
 
-
 def output_root(package_dir: Path = Path(__file__).resolve().parent) -> Path:
     """Where runs write by default: ``leaderboard/output/`` in a source checkout (git
     ignores it), ``./leaderboard-output/`` in the working folder where the package is
