@@ -33,9 +33,10 @@ class EpisodeResult:
         task_name: the name of the episode's task (``task.name``).
         task: the episode's task.
         t: sample times (n + 1,) [s], from 0.
-        tips: true tips (n + 1, w); observed: the observed (noisy) tips (n + 1, w).
+        tips: true tips (n + 1, w).
         observables: what the controller saw (n + 1, n_obs), ``info["observable"]``: the
-            observed tips on the trunk and the arms, the noisy phase space on the pendulum.
+            observed tips on the trunk and the arms, the noisy phase space on the pendulum;
+            its first w columns are the observed (noisy) tips, :attr:`observed`.
         targets: Gamma(t) (n + 1, w).
         inputs: the inputs the robot applied (n, n_u), physical units: the commanded
             ones after the robot's clip to its input box (``info["applied_input"]``).
@@ -54,7 +55,7 @@ class EpisodeResult:
     task: Task
     t: np.ndarray
     tips: np.ndarray
-    observed: np.ndarray
+    observables: np.ndarray
     targets: np.ndarray
     inputs: np.ndarray
     solve_s: np.ndarray
@@ -63,7 +64,11 @@ class EpisodeResult:
     privileged: bool
     metrics: dict = field(default_factory=dict)
     physical: dict = field(default_factory=dict)
-    observables: np.ndarray | None = None
+
+    @property
+    def observed(self) -> np.ndarray:
+        """The observed (noisy) tips (n + 1, w): the tip part of :attr:`observables`."""
+        return self.observables[:, :self.tips.shape[1]]
 
     @property
     def solve_ms(self) -> SolveTimes:
@@ -112,8 +117,7 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
         physical = info.get("physical", {})
         spec = EpisodeSpec.from_env(env, controller.privileged)
         controller.reset(spec)
-        tips, observed, targets = [info["tip"]], [info["observed_tip"]], [info["target"]]
-        observables = [info["observable"]]
+        tips, observables, targets = [info["tip"]], [info["observable"]], [info["target"]]
         times, inputs, solve = [info["time"]], [], []
         diverged, n_clipped = False, 0
         while True:
@@ -127,7 +131,6 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
                 diverged = True
                 break
             tips.append(info["tip"])
-            observed.append(info["observed_tip"])
             observables.append(info["observable"])
             targets.append(info["target"])
             times.append(info["time"])
@@ -137,10 +140,10 @@ def run_episode(controller: Controller, env: gym.Env | str, seed: int | None = 0
         result = EpisodeResult(
             controller=controller.name, env_id=env_id, task_name=unwrapped.task.name, seed=seed,
             task=unwrapped.task,
-            t=np.asarray(times), tips=np.asarray(tips), observed=np.asarray(observed),
+            t=np.asarray(times), tips=np.asarray(tips), observables=np.asarray(observables),
             targets=np.asarray(targets), inputs=np.asarray(inputs), solve_s=np.asarray(solve),
             n_clipped=n_clipped, diverged=diverged, privileged=controller.privileged,
-            physical=dict(physical), observables=np.asarray(observables))
+            physical=dict(physical))
         result.metrics = {
             **metrics.tracking_metrics(result.t, result.tips, result.targets, unwrapped.task,
                                        unwrapped.tube_radius, unwrapped.robot.length_scale),

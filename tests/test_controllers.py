@@ -21,7 +21,7 @@ def test_quasi_static_pd_tracks_pendulum_track():
 
 
 def test_harness_record_and_timing():
-    calls, seen = [], []
+    calls, seen, seen_tips = [], [], []
 
     class Slow(Controller):
         name = "slow"
@@ -29,6 +29,7 @@ def test_harness_record_and_timing():
         def act(self, obs, info):
             calls.append(info["time"])
             seen.append(info["observable"])
+            seen_tips.append(info["observed_tip"])
             import time
             time.sleep(0.002)
             return np.zeros(self.spec.n_u)
@@ -43,7 +44,8 @@ def test_harness_record_and_timing():
     # what the controller saw: the pendulum's whole phase space, its tip part the observed tip
     assert r.observables.shape == (n + 1, 4)
     np.testing.assert_array_equal(r.observables[:n], np.asarray(seen))
-    np.testing.assert_array_equal(r.observables[:, :2], r.observed)
+    np.testing.assert_array_equal(r.observed[:n], np.asarray(seen_tips))
+    assert r.observed.shape == (n + 1, 2)
     np.testing.assert_allclose(r.targets, r.task(r.t))
     assert r.metrics["ise"] == pytest.approx(np.trapezoid(np.sum(r.targets ** 2, 1), r.t))
 
