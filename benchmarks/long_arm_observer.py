@@ -95,12 +95,13 @@ def windows(pm, obs, U, dt: float, lags: int, stride: int) -> dict:
     m = pm.ssm
     rec = collections.defaultdict(list)
     for t in range(0, len(U) - N, stride):
-        loc, r_c = pm.localise(_history(obs, t, pm.n_history), None)
+        hist = _history(obs, t, pm.n_history)
+        loc, r_c = pm.localise(hist, None)
         Z = obs[t:t + N + 1, :pm.n_w]
         rs, _ = fit_start(loc, r_c, U[t:t + N], Z, dt)
         rec["t"].append(t)
         rec["loc"].append(loc)
-        rec["x"].append(features(m, _history(obs, t, pm.n_history), past_inputs(U, t, lags, U.shape[1]), loc))
+        rec["x"].append(features(m, hist, past_inputs(U, t, lags, U.shape[1]), loc))
         rec["rc"].append(r_c)
         rec["rstar"].append(rs[0])
     return {k: (v if k == "loc" else np.asarray(v)) for k, v in rec.items()}
