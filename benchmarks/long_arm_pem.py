@@ -390,7 +390,7 @@ def record_runs(row) -> dict:
     return runs
 
 
-def dagger(args, row, m, win: dict, shared: dict, orig_path: Path, out: Path, runs: dict) -> dict:
+def dagger(args, row, m, win: dict, shared: dict, orig_path: Path, out: Path) -> dict:
     """DAgger-style rounds: the shared model's MPC on the fitting seeds records its own
     closed loops (the first ``--dagger-steps`` steps), their windows join the fitting set and
     the shared correction is refitted from the last one. Round name -> fit_mode's dict."""
@@ -402,7 +402,6 @@ def dagger(args, row, m, win: dict, shared: dict, orig_path: Path, out: Path, ru
             r = run_episode(ASSMMPC(load_model(f["path"]), row.settings), ENV, seed=seed,
                             env_kwargs={"max_episode_steps": args.dagger_steps})
             obs, U = np.asarray(r.observables), np.asarray(r.inputs)
-            runs[f"own{k}_{seed}"] = (obs, U, m.dt_)
             ws.append(make_windows(m, obs, U, args.fit_horizon, args.stride))
             say(f"-- dagger round {k}: own loop seed {seed}, {len(U)} steps, ISE {r.metrics['ise']:.4g} "
                 f"diverged {r.diverged}, {len(ws[-1]['starts'])} windows ({time.time() - t0:.0f} s)")
@@ -500,7 +499,7 @@ def main(argv=None) -> int:
             say(f"-- {mode} ({start}" + ("; the others' start" if mode not in modes else "") + ")")
             fits[mode] = fit_mode(mode, m, win, Theta0, args.iters, orig_path, out)
 
-        rounds = dagger(args, row, m, win, fits["shared"], orig_path, out, runs) if args.dagger else {}
+        rounds = dagger(args, row, m, win, fits["shared"], orig_path, out) if args.dagger else {}
 
         say("== held-out scores [mm]")
         scores = {"orig": score("orig", SSMPlanningModel(load_model(orig_path)), runs)}
